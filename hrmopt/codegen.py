@@ -71,7 +71,8 @@ def _nlpsol_source(solver: ca.Function, folder: Path) -> Path:
 
 def _probe_matches(compiled: ca.Function, interpreted: ca.Function) -> bool:
     """The two functions agree (to :data:`PROBE_RTOL`) on one fixed, generic input."""
-    args = [np.linspace(0.1, 0.9, interpreted.nnz_in(i)) * (1 + i) for i in range(interpreted.n_in())]
+    args = [ca.DM(interpreted.sparsity_in(i), np.linspace(0.1, 0.9, interpreted.nnz_in(i)) * (1 + i))
+            for i in range(interpreted.n_in())]
     want, got = interpreted.call(args), compiled.call(args)
     return all(np.allclose(np.array(g), np.array(w), rtol=PROBE_RTOL, atol=PROBE_RTOL, equal_nan=True)
                for g, w in zip(got, want))
@@ -228,16 +229,17 @@ class CompiledLater:
         suffix: ``".c"`` or ``".casadi"``, what ``source`` is.
         load: Turns a valid library into the compiled function.
         probe: Check the loaded function against ``interpreted`` on a fixed input (functions, not solvers).
+        name: Name of the library (default: ``interpreted``'s).
     """
 
     def __init__(self, interpreted: ca.Function, source: bytes, suffix: str,
-                 load: Callable[[Path], ca.Function], probe: bool = True) -> None:
+                 load: Callable[[Path], ca.Function], probe: bool = True, name: str | None = None) -> None:
         self.interpreted = interpreted
         self._load, self._probe = load, probe
         self._compiled: ca.Function | None = None
         self._unusable = False
         self._lock = threading.Lock()
-        self.build = _build_for(interpreted.name(), source, suffix)
+        self.build = _build_for(name or interpreted.name(), source, suffix)
         self.library = self.build.library
 
     @property
@@ -300,3 +302,50 @@ def compiled_nlpsol(solver: ca.Function, options: dict[str, Any]) -> ca.Function
     later = background_nlpsol(solver, options)
     later.wait()
     return later.function
+
+
+class BufferedLater:
+    """A CasADi function called through preallocated buffers, compiled in the background after a few calls.
+
+    For small functions called often from Python (a call with numpy arrays costs a few
+    microseconds instead of the tens a ``DM`` call takes). After ``compile_after`` calls the
+    function is handed to :func:`background_function`; the compiled one is swapped in at the
+    first call after its library is ready. ``compile_after=None`` never compiles.
+
+    Args:
+        fn: The function (numeric inputs and outputs; matrices are passed and returned column-major, flat).
+        compile_after: Calls before the background compile starts.
+    """
+
+    def __init__(self, fn: ca.Function, compile_after: int | None = 5) -> None:
+        self.interpreted = fn
+        self._compile_after, self._calls = compile_after, 0
+        self._later: CompiledLater | None = None
+        self._bind(fn)
+
+    def _bind(self, fn: ca.Function) -> None:
+        self.function = fn
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outs = [np.zeros(fn.nnz_out(j)) for j in range(fn.n_out())]
+        self._buffer, self._trigger = fn.buffer()
+        for i, a in enumerate(self.args):
+            self._buffer.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        for j, r in enumerate(self.outs):
+            self._buffer.set_res(j, memoryview(r))  # type: ignore[call-arg, arg-type]
+
+    @property
+    def is_compiled(self) -> bool:
+        """The compiled function is in use."""
+        return self.function is not self.interpreted
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        """Evaluate; returns the flat output buffers (valid until the next call: copy what you keep)."""
+        self._calls += 1
+        if self._compile_after is not None and self._later is None and self._calls >= self._compile_after:
+            self._later = background_function(self.interpreted)
+        if self._later is not None and self._later.function is not self.function:
+            self._bind(self._later.function)
+        for buf, value in zip(self.args, args):
+            buf[:] = value
+        self._trigger()
+        return self.outs

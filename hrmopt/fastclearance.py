@@ -191,18 +191,18 @@ class BackgroundCompiled:
         return self.generation > 0
 
 
-class FastClearance:
-    """The two stages (module docstring) for one robot, pipe, joint margin and tolerance.
+class LinkBounds:
+    """Per-link certified clearance bounds as CasADi expressions of ``q`` (the certifier's formulas).
 
-    Args:
-        certifier: The certifier whose value is computed (its robot, pipe, tolerance and
-            ``joint_margin_m``; it also computes the few states the fast stages cannot).
-        d_safe: The joint-centre rule's distance [m] (the certifier's ``joint_margin_m``).
+    A link split into ``k`` parts is evaluated at its ``k + 1`` points: ``U = R - offset - max d``
+    (an upper bound of its clearance, the points being on the link) and ``L = U - sag``, a lower
+    bound: ``kappa h^2 / 8`` where the curvature bound holds, else the Lipschitz ``h / 2``.
+    :attr:`fine_parts` per link make the curvature sag at most the certifier's tolerance.
     """
 
-    def __init__(self, certifier: Certifier, d_safe: float) -> None:
+    def __init__(self, certifier: Certifier) -> None:
         robot, pipe = certifier.robot, certifier.pipe
-        self.certifier, self.d_safe = certifier, float(d_safe)
+        self.certifier = certifier
         self.offset_m = robot.link_radius_m + pipe.wall_tolerance_m  # the certificate's capsule offset
         ends0 = robot.link_ends_batch(robot.q_straight()[None])[0]
         self.lengths_m = np.linalg.norm(np.diff(ends0, axis=0), axis=1)  # rigid links
@@ -211,18 +211,8 @@ class FastClearance:
         self.fine_parts = [max(COARSE_PARTS, math.ceil(length * math.sqrt(kappa / (8.0 * (tol - ROUNDING_M)))),
                                math.ceil(length / (2.0 * self.offset_m))) for length in self.lengths_m]
         self.fine_sag_m = max(kappa * (length / k) ** 2 / 8.0 for length, k in zip(self.lengths_m, self.fine_parts))
-        name = f"clearance_{pipe.name}".replace("-", "_")
-        name = name if name.isidentifier() else "clearance"
-        n, nq = robot.n_joints, robot.nq
-        coarse = self._coarse(f"{name}_coarse")
-        fine = [chunked(self._fine(j, f"{name}_link{j + 1}"), nq, FINE_CHUNK, f"{name}_link{j + 1}_chunk")
-                for j in range(n)]
-        self.compiled = BackgroundCompiled((chunked(coarse, nq, BATCH_CHUNK, f"{name}_chunk"), *fine), name)
-        self._generation = -1
-        self._bound: list[BoundFunction] = []
 
-    # ------------------------------------------------------------ symbolic
-    def _link_bounds(self, q: ca.SX, links: list[int], parts: list[int]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    def symbolic(self, q: ca.SX, links: list[int], parts: list[int]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         """Per link of ``links``: (U_l, L_l, 1 where L_l used the Lipschitz bound), and the ends (3 x (n+1))."""
         pipe, off = self.certifier.pipe, self.offset_m
         ends = symbolic_link_ends(self.certifier.robot, q)
@@ -238,12 +228,39 @@ class FastClearance:
             lipschitz.append(ca.if_else(usable, 0.0, 1.0))
         return ca.vertcat(*upper), ca.vertcat(*lower), ca.vertcat(*lipschitz), ends
 
+
+class FastClearance:
+    """The two stages (module docstring) for one robot, pipe, joint margin and tolerance.
+
+    Args:
+        certifier: The certifier whose value is computed (its robot, pipe, tolerance and
+            ``joint_margin_m``; it also computes the few states the fast stages cannot).
+        d_safe: The joint-centre rule's distance [m] (the certifier's ``joint_margin_m``).
+    """
+
+    def __init__(self, certifier: Certifier, d_safe: float) -> None:
+        robot, pipe = certifier.robot, certifier.pipe
+        self.certifier, self.d_safe = certifier, float(d_safe)
+        self.links = links = LinkBounds(certifier)
+        self.offset_m, self.lengths_m, self.fine_parts = links.offset_m, links.lengths_m, links.fine_parts
+        self.fine_sag_m = links.fine_sag_m
+        name = f"clearance_{pipe.name}".replace("-", "_")
+        name = name if name.isidentifier() else "clearance"
+        n, nq = robot.n_joints, robot.nq
+        coarse = self._coarse(f"{name}_coarse")
+        fine = [chunked(self._fine(j, f"{name}_link{j + 1}"), nq, FINE_CHUNK, f"{name}_link{j + 1}_chunk")
+                for j in range(n)]
+        self.compiled = BackgroundCompiled((chunked(coarse, nq, BATCH_CHUNK, f"{name}_chunk"), *fine), name)
+        self._generation = -1
+        self._bound: list[BoundFunction] = []
+
+    # ------------------------------------------------------------ symbolic
     def _coarse(self, name: str) -> ca.Function:
         """q -> [L_1 .. L_n, v_up, joint margin] (the first stage)."""
         robot, pipe = self.certifier.robot, self.certifier.pipe
         q = ca.SX.sym("q", robot.nq)
         n = robot.n_joints
-        upper, lower, _, ends = self._link_bounds(q, list(range(n)), [COARSE_PARTS] * n)
+        upper, lower, _, ends = self.links.symbolic(q, list(range(n)), [COARSE_PARTS] * n)
         joints = pipe.radius_m - self.d_safe - ca.sqrt(larger(largest(centerline_squared_distances_sx(
             pipe, ends[:, 1:])), 0.0))  # P_2 .. P_(n+1): exact at the centres
         v_up = smaller(smallest(upper), joints)
@@ -252,7 +269,7 @@ class FastClearance:
     def _fine(self, link: int, name: str) -> ca.Function:
         """q -> [L_link, 1 if it used the Lipschitz bound] with the fine parts (the second stage)."""
         q = ca.SX.sym("q", self.certifier.robot.nq)
-        _, lower, lipschitz, _ = self._link_bounds(q, [link], [self.fine_parts[link]])
+        _, lower, lipschitz, _ = self.links.symbolic(q, [link], [self.fine_parts[link]])
         return ca.Function(name, [q], [ca.vertcat(lower, lipschitz)], {"cse": True})
 
     # ------------------------------------------------------------ evaluation

@@ -249,6 +249,41 @@ class Pipe:
             expr = ca.if_else(s < piece.s1, branch, expr)
         return ca.if_else(s < 0.0, self._casadi_line(s, np.zeros(3), np.array([1.0, 0, 0]), 0.0), expr)
 
+    def casadi_closest(self, points: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Symbolic :meth:`closest_arc_lengths`: (arc length, squared distance), each 1 x P, of ``points`` (3 x P).
+
+        The same pieces and formulas: clamped projections on the lines (the extensions included),
+        the closest point of each arc; the nearest piece wins (the earlier one on a tie).
+        """
+        x, y, z = points[0, :], points[1, :], points[2, :]
+
+        def line(p0: np.ndarray, t: np.ndarray, lo: float, hi: float, s0: float) -> tuple[ca.SX, ca.SX]:
+            rx, ry, rz = x - p0[0], y - p0[1], z - p0[2]
+            w = rx * t[0] + ry * t[1] + rz * t[2]
+            u = ca.fmin(ca.fmax(w, lo), hi)
+            return s0 + u, rx * rx + ry * ry + rz * rz - 2.0 * u * w + u * u
+
+        best_s, best_d2 = line(np.zeros(3), np.array([1.0, 0.0, 0.0]), -1e9, 0.0, 0.0)
+        candidates = []
+        for piece in self._pieces:
+            if piece.bend is None:
+                candidates.append(line(piece.p0, piece.t0, 0.0, piece.s1 - piece.s0, piece.s0))
+                continue
+            d, _, c = piece.turn_axis_and_centre()
+            t0, rb, phi_max = piece.t0, piece.bend.radius_m, math.radians(piece.bend.angle_deg)
+            rx, ry, rz = x - c[0], y - c[1], z - c[2]
+            phi = ca.atan2(rx * t0[0] + ry * t0[1] + rz * t0[2], -(rx * d[0] + ry * d[1] + rz * d[2]))
+            # outside the arc's angular range the nearer end is the closest arc point
+            phi = ca.if_else(phi < 0.0, ca.if_else(phi > -(math.pi - phi_max / 2), 0.0, phi_max), ca.fmin(phi, phi_max))
+            cos_p, sin_p = ca.cos(phi), ca.sin(phi)
+            ax, ay, az = (c[k] + rb * (-d[k] * cos_p + t0[k] * sin_p) for k in range(3))
+            candidates.append((piece.s0 + phi * rb, (x - ax) ** 2 + (y - ay) ** 2 + (z - az) ** 2))
+        candidates.append(line(self._end_point, self._end_frame[:, 0], 0.0, 1e9, self.length_m))
+        for s, d2 in candidates:
+            better = d2 < best_d2
+            best_s, best_d2 = ca.if_else(better, s, best_s), ca.if_else(better, d2, best_d2)
+        return best_s, best_d2
+
     @staticmethod
     def _casadi_line(s: ca.SX, p0: np.ndarray, t: np.ndarray, s0: float) -> ca.SX:
         return ca.DM(p0) + ca.DM(t) * (s - s0)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..codegen import BufferedLater
 from ..errors import InputError
 from ..kinematics import CasadiKinematics
 from ..pipe import Pipe
@@ -145,6 +146,10 @@ class ConfigurationNLP:
         assert len(self.point_link) == len(rhos)
         self.point_fn = ca.Function("checked_points", [q], [ca.horzcat(*[pt for pt, _ in points])], ["q"], ["p"])
         self.tip_fn = ca.Function("tip", [q], [p_tip, R_tip[:, 0]], ["q"], ["p", "axis"])
+        # x0's arc lengths: the closest centerline arc length of each link end (Pipe.casadi_closest)
+        end_s, _ = pipe.casadi_closest(ca.horzcat(*[pt for pt, _ in points[:n]]))
+        self._end_arc_lengths = BufferedLater(ca.Function("end_arc_lengths", [q], [end_s.T]),
+                                              5 if options.sqp_codegen else None)
 
         theta, dtheta = q[1:], q[1:] - q_prev[1:]
         tube = ca.vertcat(*[ca.sumsqr(pt - pipe.casadi_point(sk)) for pt, sk in points])
@@ -233,6 +238,5 @@ class ConfigurationNLP:
         x0[lay.q] = q0
         x0[lay.t] = np.abs(q0[1:]) + 1e-3 if lay.n_abs else []
         x0[lay.u] = np.abs(q0[1:] - q_prev[1:]) + 1e-3 if lay.n_change else []
-        pts = np.array(self.point_fn(q0)).T[: self.robot.n_joints]  # link ends come first
-        x0[lay.s] = self.pipe.closest_arc_lengths(pts)[0]
+        x0[lay.s] = self._end_arc_lengths(q0)[0]
         return x0

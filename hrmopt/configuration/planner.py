@@ -14,16 +14,17 @@ import casadi as ca
 import numpy as np
 
 from ..certificate import certifier_for
-from ..codegen import compiled_nlpsol
+from ..codegen import BufferedLater, compiled_nlpsol
 from ..errors import InputError
 from ..loading import load_model_for
 from ..pipe import Pipe
 from ..robot import HRM
 from ..robot_file import description_to_dict
 from .sqp import DenseSqp, SqpSettings
-from .guess import initial_guess
+from .guess import ChainLayer, initial_guess
 from .nlp import ConfigurationNLP
 from .options import TIP_TOLERANCE_M, TUBE_TOLERANCE_M, PlannerOptions
+from .report import SolutionChecker, SolutionReport
 from .result import ConfigurationResult
 
 log = logging.getLogger(__name__)
@@ -52,6 +53,12 @@ class ConfigurationPlanner:
         self.certifier = certifier_for(robot, pipe)
         t0 = time.perf_counter()
         self.nlp = nlp = ConfigurationNLP(robot, pipe, opts)
+        self.checker = SolutionChecker(nlp, self.certifier, codegen=opts.sqp_codegen)
+        self._layer = chain_layer(robot, opts.sqp_codegen)
+        self._objective = BufferedLater(nlp.f_fn, 5 if opts.sqp_codegen else None)
+        point = ca.SX.sym("point", 3)
+        self._project = BufferedLater(ca.Function("project", [point], [pipe.casadi_closest(point)[0]]),
+                                      5 if opts.sqp_codegen else None)
         self._ipopt_opts = _ipopt_options(opts)
         self._solver = self._make_solver("hrm_configuration", nlp.lean)
         self._solver_full: ca.Function | None = None  # Eq. 13 / camera axis: built on first use
@@ -78,7 +85,9 @@ class ConfigurationPlanner:
 
     def initial_guess(self, target: np.ndarray, helix_phase_rad: float | None = None) -> np.ndarray:
         """The chain laid along the centerline (or a helix) towards ``target`` (:func:`.guess.initial_guess`)."""
-        return initial_guess(self.robot, self.pipe, target, self.nlp.lbx0[0], self.options.d_safe, helix_phase_rad)
+        (s_target,) = self._project(np.asarray(target, dtype=float))
+        return initial_guess(self.robot, self.pipe, target, self.nlp.lbx0[0], self.options.d_safe, helix_phase_rad,
+                             s_target=float(s_target[0]), layer=self._layer)
 
     def _make_solver(self, name: str, stack: Any) -> ca.Function:
         nlp = {"x": self.nlp.x, "p": self.nlp.p, "f": self.nlp.f, "g": stack.g}
@@ -250,24 +259,22 @@ class ConfigurationPlanner:
 
     # ---------------------------------------------------------------- checks
     def _violations(self, q: np.ndarray, p: np.ndarray, tgt: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
-                    bounds: Bounds, clearance_m: float) -> dict[str, float]:
+                    bounds: Bounds, report: SolutionReport, clearance_m: float) -> dict[str, float]:
         """How much each constraint is violated at ``q`` (<= 0: met), checked independently of the solver."""
-        robot, nlp = self.robot, self.nlp
-        tip, tip_axis = (np.array(v).ravel() for v in nlp.tip_fn(q))
-        dist = self.pipe.distances_to_centerline(np.array(nlp.point_fn(q)).T)
+        robot = self.robot
         q_prev, axis = p[3:3 + robot.nq], p[3 + robot.nq:3 + robot.nq + 3]
         dth = q[1:] - q_prev[1:]
         lo, hi = bounds["joint_change"]
         out = {
-            "tip_position": float(np.linalg.norm(tip - tgt)) - TIP_TOLERANCE_M,
-            "tube": float(np.max(dist - np.sqrt(bounds["tube"][1]))) - TUBE_TOLERANCE_M,
-            "joint_limits": float(np.max(np.r_[lbx[:robot.nq] - q, q - ubx[:robot.nq]])) - 1e-9,
-            "joint_change": float(np.max(np.r_[lo - dth, dth - hi])) - 1e-9,
+            "tip_position": float(np.linalg.norm(report.tip_m - tgt)) - TIP_TOLERANCE_M,
+            "tube": float(np.max(report.point_distances_m - np.sqrt(bounds["tube"][1]))) - TUBE_TOLERANCE_M,
+            "joint_limits": float(np.max(np.maximum(lbx[:robot.nq] - q, q - ubx[:robot.nq]))) - 1e-9,
+            "joint_change": float(np.max(np.maximum(lo - dth, dth - hi))) - 1e-9,
         }
         if self.options.constraint == "links":
             out["link_clearance"] = self.options.min_clearance_m - clearance_m - 1e-9
         if np.any(axis):
-            out["tip_axis"] = float(bounds["tip_axis"][0] - tip_axis @ axis) - 1e-9
+            out["tip_axis"] = float(bounds["tip_axis"][0] - report.tip_axis @ axis) - 1e-9
         return out
 
     def _result(self, x: np.ndarray, p: np.ndarray, tgt: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
@@ -275,28 +282,28 @@ class ConfigurationPlanner:
                 solver: str, link_margin: np.ndarray | None = None) -> ConfigurationResult:
         robot, nlp = self.robot, self.nlp
         q = x[nlp.layout.q]
-        plain = float(self.certifier.configuration_bounds(q[None, :]).min())  # certified: <= Coal, <= true
+        report = self.checker(q)
+        plain = float(report.link_clearance_m.min())  # certified: <= Coal, <= true
         margin = None
         if link_margin is not None:  # judged with the margins this q needs (not those it was solved with)
             load = load_model_for(robot)
             margin = load.link_margins_m(load.residual_bound_rad(q, "gravity")) if np.isfinite(q).all() else None
-        per_link = self.certifier.configuration_bounds(q[None, :], link_margin_m=margin)[0]
+        per_link = report.link_clearance_m if margin is None else report.link_clearance_m - margin
         link = int(np.argmin(per_link))
-        violations = self._violations(q, p, tgt, lbx, ubx, bounds, float(per_link[link]))
+        violations = self._violations(q, p, tgt, lbx, ubx, bounds, report, float(per_link[link]))
         worst = max(violations, key=lambda k: violations[k])
         ok = bool(stats.get("success", False)) and violations[worst] <= 0.0
         if not ok and violations[worst] <= 0.0:
             worst = "solver"
         tol_add = {"tip_position": TIP_TOLERANCE_M, "tube": TUBE_TOLERANCE_M}
         amount = 0.0 if ok or worst == "solver" else violations[worst] + tol_add.get(worst, 1e-9)
-        dist = self.pipe.distances_to_centerline(np.array(nlp.point_fn(q)).T[: robot.n_joints])
         return ConfigurationResult(
             success=ok, status=str(stats.get("return_status", "unknown")), q=q.copy(), target=tgt,
-            solve_time_s=solve_time, iterations=iterations,
-            tip_error_m=float(np.linalg.norm(np.array(nlp.tip_fn(q)[0]).ravel() - tgt)),
-            min_clearance_m=float(per_link[link]), min_clearance_link=link + 1, max_joint_distance_m=float(np.max(dist)),
+            solve_time_s=solve_time, iterations=iterations, tip_error_m=float(np.linalg.norm(report.tip_m - tgt)),
+            min_clearance_m=float(per_link[link]), min_clearance_link=link + 1,
+            max_joint_distance_m=float(np.max(report.point_distances_m[:robot.n_joints])),
             violated_constraint=None if ok else worst, violation=float(amount),
-            objective=float(nlp.f_fn(x, p)), pipe=self.pipe.name, solver=solver, **self._provenance,
+            objective=float(self._objective(x, p)[0][0]), pipe=self.pipe.name, solver=solver, **self._provenance,
             link_margin_m=() if margin is None else tuple(float(v) for v in margin), plain_clearance_m=plain,
         )
 
@@ -349,6 +356,12 @@ def plan_configuration(
     """
     planner = cached_planner(robot, pipe, PlannerOptions(d_safe=d_safe, **options))
     return planner.solve(target, q_init=q_init)
+
+
+@lru_cache(maxsize=32)
+def chain_layer(robot: HRM, codegen: bool) -> ChainLayer:
+    """The :class:`~.guess.ChainLayer` of ``robot``, built once (shared by its planners)."""
+    return ChainLayer(robot, codegen)
 
 
 @lru_cache(maxsize=32)

@@ -1,4 +1,4 @@
-"""A small dense SQP on ProxQP for NLPs with a few dozen variables and constraints.
+"""A small dense SQP for NLPs with a few dozen variables and constraints (QPs by DAQP).
 
 Problem (``x`` decision variables, ``p`` parameters)::
 
@@ -7,9 +7,12 @@ Problem (``x`` decision variables, ``p`` parameters)::
                 lbg_i <= g_i(x, p) <= ubg_i          (the other rows; bounds may be infinite)
                 lbx <= x <= ubx
 
-Each iteration solves one convex QP in the step ``d`` on ProxQP (dense,
-allocated once, warm-started from the previous QP; rows scaled to unit
-largest gradient entry)::
+Each iteration solves one strictly convex QP in the step ``d`` with DAQP, the
+dual active-set solver for small dense QPs that CasADi ships (``ca.conic(...,
+"daqp")``, called through a preallocated buffer). On these QPs (17 variables,
+48 rows) it takes about 40 us where ProxQP, an augmented-Lagrangian method,
+needs 10-20 iterations and 300-900 us for the same accuracy
+(``benchmarks/plan_configuration.py`` measures the whole call)::
 
     minimise    1/2 d' B d + grad f' d
     subject to  the rows linearised at x, lbx - x <= d <= ubx - x
@@ -24,8 +27,9 @@ variables of inactive rows, free slacks). The step is accepted on an Armijo
 line search of the l1 merit ``f + sum_i mu_i viol_i`` with ``mu_i >= |lambda_i|``
 (an exact penalty: no worse point is accepted). The SQP stops when a full
 step (or the QP step at the current point) is below ``step_tol`` and the
-constraints hold to ``viol_tol`` there; otherwise (iteration cap, a QP that
-ProxQP does not solve, failed line search) it reports non-convergence and the
+constraints hold to ``viol_tol`` there; otherwise (iteration cap, a QP whose
+step does not satisfy its own rows -- DAQP's answer to an infeasible linearisation --,
+failed line search) it reports non-convergence and the
 caller falls back to another solver.
 
 The CasADi functions are evaluated into preallocated buffers. After
@@ -38,20 +42,18 @@ interpreted, which is slower but gives the same iterates.
 from __future__ import annotations
 
 import logging
-import threading
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
-import proxsuite
 
-from ..codegen import cache_dir, compiled_function
+from ..codegen import cache_dir
+from .sqp_native import NativeSqp
 
 log = logging.getLogger(__name__)
-
-_QP_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 
 
 @dataclass(frozen=True)
@@ -66,9 +68,8 @@ class SqpSettings:
         curvature_floor: Smallest eigenvalue of the QP Hessian.
         armijo: Sufficient-decrease fraction of the line search.
         min_step: Smallest line-search step fraction before giving up.
-        qp_eps_abs: ProxQP absolute accuracy (on the scaled rows).
-        qp_max_iter: ProxQP iteration limit, warm-started (a cold retry gets four times as many).
-        qp_max_iter_in: ProxQP inner-iteration limit (bounds the cost of a QP it cannot solve).
+        qp_feas_tol: Largest violation of its own linearised rows and bounds a QP step may show
+            (in the rows' units); above it the QP counts as not solved.
         compile_after: Solves after which the functions are compiled to C in the background.
     """
 
@@ -79,9 +80,7 @@ class SqpSettings:
     curvature_floor: float = 1e-2
     armijo: float = 1e-4
     min_step: float = 1e-4
-    qp_eps_abs: float = 1e-9
-    qp_max_iter: int = 50
-    qp_max_iter_in: int = 100
+    qp_feas_tol: float = 1e-8
     compile_after: int = 5
 
 
@@ -121,8 +120,9 @@ class _Buffered:
         self.out = [r.reshape(fn.size_out(j), order="F") for j, r in enumerate(flat)]
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        """Evaluate on the leading inputs given (the others keep their values); matrices column-major."""
         for buf, value in zip(self.args, args):
-            buf[:] = value
+            buf[:] = value.ravel(order="F") if value.ndim == 2 else value  # a view for F-ordered outputs
         self._eval()
         return self.out
 
@@ -152,78 +152,72 @@ class DenseSqp:
         self._fns = fns
         self._eval, self._merit = _Buffered(fns[0]), _Buffered(fns[1])
         self._codegen, self._solves = codegen, 0
-        self._compiled: list[ca.Function] | None = None
-        self._compile_thread: threading.Thread | None = None
-        self.qp = proxsuite.proxqp.dense.QP(self.n, n_eq, self.n_g - n_eq, True)
-        self.qp.settings.eps_abs = st.qp_eps_abs
-        self.qp.settings.eps_rel = 0.0
-        self.qp.settings.verbose = False
-        self.qp.settings.max_iter_in = st.qp_max_iter_in
-        self._qp_ready = False
-        self._row_scale = np.ones(self.n_g)
+        self._native: NativeSqp | None = None
+        qp = ca.conic(f"{name}_qp", "daqp", {"h": ca.Sparsity.dense(self.n, self.n),
+                                             "a": ca.Sparsity.dense(self.n_g, self.n)},
+                     {"error_on_fail": False, "daqp": {"primal_tol": st.qp_feas_tol / 100}})
+        self._qpsol = _Buffered(qp)  # inputs h, g, a, lba, uba, lbx, ubx set per QP; x0, lam_x0, lam_a0 stay 0
         self._lam_g = np.zeros(self.n_g)  # multiplier estimate carried over from the last converged solve
 
     # ------------------------------------------------------------ compile
     @property
     def compiled(self) -> bool:
-        """True once the compiled C functions are in use."""
-        return bool(self._eval.fn.class_name() == "External")
+        """True once the compiled C driver (:mod:`.sqp_native`) is in use."""
+        return self._native is not None and self._native.ready
 
     def compile(self, wait: bool = True) -> bool:
-        """Start compiling to C (if not yet done); with ``wait``, block until done and use them.
+        """Start building the C driver (if not yet done); with ``wait``, block until it is ready.
 
-        Returns True if the compiled functions are in use.
+        Returns True if the compiled driver is in use (never with ``codegen=False``).
         """
-        if self._codegen and self._compile_thread is None:
-            fns = self._fns
-
-            def work() -> None:
-                t0 = time.perf_counter()
-                self._compiled = [compiled_function(fn) for fn in fns]
-                log.info("SQP functions %s compiled in %.1f s", fns[0].name(), time.perf_counter() - t0)
-
-            log.info("SQP functions %s: compiling to C in the background (once; cached in %s)",
-                     fns[0].name(), cache_dir())
-            self._compile_thread = threading.Thread(target=work, name=f"compile-{fns[0].name()}")
-            self._compile_thread.start()
-        if wait and self._compile_thread is not None:
-            self._compile_thread.join()
-        self._swap_in_compiled()
+        if self._codegen and self._native is None:
+            log.info("SQP %s: compiling its C driver in the background (once; cached in %s)",
+                     self._fns[0].name(), cache_dir())
+            self._native = NativeSqp(self._fns[0].name(), self._fns[0], self._fns[1], self.n_eq)
+        if wait and self._native is not None:
+            self._native.wait()
         return self.compiled
 
-    def _swap_in_compiled(self) -> None:
-        compiled, self._compiled = self._compiled, None
-        if compiled is not None:
-            self._eval, self._merit = _Buffered(compiled[0]), _Buffered(compiled[1])
+    def _settings_vector(self, max_iter: int) -> np.ndarray:
+        st = self.settings
+        return np.array([max_iter, st.step_tol, st.viol_tol, st.delta_init, st.curvature_floor, st.armijo,
+                         st.min_step, st.qp_feas_tol], dtype=float)
 
     # -------------------------------------------------------------- solve
     def solve(self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
               ubg: np.ndarray, max_iter: int | None = None) -> SqpResult:
-        """Run the SQP from ``x0``; the multipliers start from the last converged solve."""
+        """Run the SQP from ``x0``; the multipliers start from the last converged solve.
+
+        In C once the driver is compiled (the same iteration, :mod:`.sqp_native`), else in Python.
+        """
         t_start = time.perf_counter()
         self._solves += 1
         if self._solves == self.settings.compile_after:
             self.compile(wait=False)
-        self._swap_in_compiled()
         st = self.settings
         iters = st.max_iter if max_iter is None else max_iter
+        if self.compiled:
+            assert self._native is not None
+            out = self._native.solve(x0, p, lbx, ubx, lbg, ubg, self._lam_g, self._settings_vector(iters))
+            self._lam_g = out.lam_g if out.converged else np.zeros(self.n_g)
+            return SqpResult(out.x, out.converged, out.iterations, out.status, out.lam_g,
+                             time.perf_counter() - t_start)
         x = np.clip(np.asarray(x0, dtype=float), lbx, ubx)
         lam = self._lam_g.copy()
         mu = np.zeros(self.n_g)
         delta = st.delta_init
         status, it = "iteration limit", 0
         for it in range(1, iters + 1):
-            f, grad_f, g, J, hess = (o.copy() for o in self._eval(x, p, lam))
+            f, grad_f, g, J, hess = self._eval(x, p, lam)  # its own buffers: the merit's are separate
             grad_f = grad_f.ravel()
             viol = _violation(g.ravel(), lbg, ubg)
             ev, V = np.linalg.eigh(0.5 * (hess + hess.T))
             B = (V * np.maximum(ev + delta, st.curvature_floor)) @ V.T  # convexified Lagrangian Hessian
-            if not self._qp(B, grad_f, J, g.ravel(), lbg, ubg, lbx - x, ubx - x):
+            step_qp = self._qp(B, grad_f, J, g.ravel(), lbg, ubg, lbx - x, ubx - x)
+            if step_qp is None:
                 status = "QP not solved"
                 break
-            res = self.qp.results
-            d = np.array(res.x)
-            lam_qp = np.r_[np.array(res.y), np.array(res.z)[: self.n_g - self.n_eq]] * self._row_scale
+            d, lam_qp = step_qp
             if float(np.max(np.abs(d))) <= st.step_tol and float(np.max(viol, initial=0.0)) <= st.viol_tol:
                 self._lam_g = lam_qp
                 return SqpResult(x, True, it, "converged", lam_qp, time.perf_counter() - t_start)
@@ -256,29 +250,20 @@ class DenseSqp:
         return SqpResult(x, False, it, status, lam, time.perf_counter() - t_start)
 
     def _qp(self, H: np.ndarray, grad: np.ndarray, J: np.ndarray, g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
-            l_box: np.ndarray, u_box: np.ndarray) -> bool:
-        """Solve the QP (warm start, then once cold if that fails); True if solved."""
-        ne = self.n_eq
-        scale = 1.0 / np.maximum(np.max(np.abs(J), axis=1), 1e-12)  # rows of unit largest entry
-        self._row_scale = scale
-        Js = J * scale[:, None]
-        data: dict[str, Any] = dict(H=H, g=grad, A=Js[:ne], b=(lbg[:ne] - g[:ne]) * scale[:ne], C=Js[ne:],
-                                    l=(lbg[ne:] - g[ne:]) * scale[ne:], u=(ubg[ne:] - g[ne:]) * scale[ne:],
-                                    l_box=l_box, u_box=u_box)
-        qp, IG = self.qp, proxsuite.proxqp.InitialGuess
-        if self._qp_ready:
-            qp.settings.initial_guess = IG.WARM_START_WITH_PREVIOUS_RESULT
-            qp.settings.max_iter = self.settings.qp_max_iter
-            qp.update(**data)
-            qp.solve()
-            if qp.results.info.status == _QP_SOLVED and np.all(np.isfinite(qp.results.x)):
-                return True
-        qp.settings.initial_guess = IG.EQUALITY_CONSTRAINED_INITIAL_GUESS
-        qp.settings.max_iter = 4 * self.settings.qp_max_iter
-        qp.init(**data)
-        self._qp_ready = True
-        qp.solve()
-        return bool(qp.results.info.status == _QP_SOLVED and np.all(np.isfinite(qp.results.x)))
+            l_box: np.ndarray, u_box: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The QP step and its row multipliers, or None if the step does not satisfy the QP's own rows.
+
+        DAQP reports no status through the buffer; an infeasible linearisation shows as a step
+        that violates its rows or bounds, so the step is checked instead.
+        """
+        lba, uba = lbg - g, ubg - g
+        d, _, lam_a, _ = self._qpsol(H, grad, J, lba, uba, l_box, u_box)
+        d, lam_a = d.ravel(), lam_a.ravel()
+        Jd = J @ d
+        worst = max(float(np.max(np.maximum(lba - Jd, Jd - uba))), float(np.max(np.maximum(l_box - d, d - u_box))))
+        if not (worst <= self.settings.qp_feas_tol and math.isfinite(float(lam_a.sum()))):  # NaN fails too
+            return None
+        return d.copy(), lam_a.copy()
 
 
 def _violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> np.ndarray:
