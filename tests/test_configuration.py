@@ -87,20 +87,28 @@ def test_sqp_iteration_cap_falls_back_to_ipopt(robot: HRM, pipe1: Pipe, sqp_max_
     assert res.solver == "ipopt" and res.to_dict()["solver"] == "ipopt"
 
 
-def test_interpreted_sqp_solves_like_the_compiled_one(robot: HRM, pipe2: Pipe, planners: dict) -> None:
-    """A first call (functions not compiled yet) already runs the SQP, to the same point."""
-    res = ConfigurationPlanner(robot, pipe2, solver="sqp", sqp_codegen=False).solve({"s": 0.65})
-    assert_valid(robot, pipe2, res)
-    assert res.solver == "sqp"
-    # Equal up to where each run stopped: the optimum's q is determined to ~1e-5 (Ipopt's differs by as much).
-    np.testing.assert_allclose(res.q, planners["pipe2"].solve({"s": 0.65}).q, atol=5e-5)
+def test_interpreted_sqp_solves_like_the_compiled_one(robot: HRM, pipes: dict) -> None:
+    """Before its C driver is compiled the SQP runs in Python (numpy, DAQP): the same iterates, the same point."""
+    for pipe in pipes.values():
+        python = ConfigurationPlanner(robot, pipe, solver="sqp", sqp_codegen=False)
+        native = ConfigurationPlanner(robot, pipe, solver="sqp")  # fresh: no multipliers carried over yet
+        assert native.compile_sqp(wait=True), "the SQP's C driver did not compile"
+        for s in REFERENCE_S:
+            a, b = python.solve({"s": s}), native.solve({"s": s})
+            assert_valid(robot, pipe, a)
+            assert_valid(robot, pipe, b)
+            assert a.solver == b.solver == "sqp"
+            assert a.iterations == b.iterations
+            np.testing.assert_allclose(b.q, a.q, atol=1e-8)
+            assert abs(a.min_clearance_m - b.min_clearance_m) <= 1e-9
 
 
 def test_public_call_says_which_solver_solved(robot: HRM, pipe1: Pipe) -> None:
-    res = plan_configuration(robot, pipe1, {"s": 0.65})  # Ipopt by default (the SQP is not faster yet)
-    assert res.success and res.solver == "ipopt" and res.tip_error_m <= 1e-6
-    sqp = plan_configuration(robot, pipe1, {"s": 0.65}, solver="sqp")
-    assert sqp.success and sqp.solver == "sqp" and sqp.tip_error_m <= 1e-6
+    res = plan_configuration(robot, pipe1, {"s": 0.65})  # the SQP by default, Ipopt on request
+    assert res.success and res.solver == "sqp" and res.tip_error_m <= 1e-6
+    ipopt = plan_configuration(robot, pipe1, {"s": 0.65}, solver="ipopt")
+    assert ipopt.success and ipopt.solver == "ipopt" and ipopt.tip_error_m <= 1e-6
+    assert abs(res.objective - ipopt.objective) <= 1e-6
 
 
 @pytest.mark.parametrize("name", ["pipe1", "pipe2"])

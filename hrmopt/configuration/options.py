@@ -45,13 +45,14 @@ class PlannerOptions:
         codegen: Compile the NLP's functions to C with gcc (about 10 s once per
             robot, pipe and options; cached on disk, see :mod:`hrmopt.codegen`):
             about 2x faster solves.
-        solver: ``"ipopt"`` (default): Ipopt only; ``"sqp"``: plain Eq. 12 solves try the
-            dense SQP on ProxQP first and fall back to Ipopt (measured no faster than Ipopt
-            in CPU time yet, and slower in the tail on random targets: see docs/configuration.md).
+        solver: ``"sqp"`` (default): plain Eq. 12 solves run the dense SQP first and fall back to
+            Ipopt where it does not converge (the result's ``solver`` says which answered);
+            ``"ipopt"``: Ipopt only. Solves with joint-change terms or a camera axis (Eq. 13) use Ipopt.
         sqp_max_iter: SQP iteration limit (0 always falls back to Ipopt).
-        sqp_codegen: Compile the SQP's functions to C in a background thread after a
-            few solves (about 30 s once per robot, pipe and options, cached on disk,
-            see :mod:`hrmopt.configuration.sqp`); interpreted (slower) until then.
+        sqp_codegen: Compile the SQP to C (its iteration and functions, :mod:`hrmopt.configuration.sqp_native`)
+            in a detached process after a few solves (about 15 s once per robot, pipe and options,
+            cached on disk); it runs in Python (about 4x slower, the same iterates) until then.
+            Also compiles the small functions of the initial guess and of the result checks.
         hardware_margin: Keep each link's clearance from the wall larger by its loaded-arm margin
             (gravity compensation's residual at the solution, :mod:`hrmopt.loading`): the points of
             link i get their own margin, the crawl-sweep points the largest; solved again with the
@@ -70,7 +71,7 @@ class PlannerOptions:
     tol: float = 1e-6
     ipopt_options: tuple[tuple[str, Any], ...] = ()
     codegen: bool = False
-    solver: SolverName = "ipopt"
+    solver: SolverName = "sqp"
     sqp_max_iter: int = 15
     sqp_codegen: bool = True
     hardware_margin: bool = False
