@@ -107,6 +107,8 @@ def main() -> None:
     robot = HRM.default()
     pipes = {n: Pipe.load(n) for n in ("pipe1", "pipe2")}
     planners = {n: ConfigurationPlanner(robot, p) for n, p in pipes.items()}
+    for planner in planners.values():  # set-up, not timed: the SQP's C (once per machine, cached)
+        planner.compile_sqp(wait=True)
     if args.fit_study:
         fit_study(robot, pipes, planners, args.repeats)
         return
@@ -135,8 +137,10 @@ def main() -> None:
     print()
     robot16 = HRM(RobotDescription(n_joints=16, rail_lower_m=-2.4))
     pipe16 = Pipe.from_dict(LONG_PIPE)
+    planner16 = ConfigurationPlanner(robot16, pipe16)
+    planner16.compile_sqp(wait=True)
     rows = {8: insertion_figures(robot, pipes["pipe1"], planners["pipe1"], 0.65, args.repeats),
-            16: insertion_figures(robot16, pipe16, ConfigurationPlanner(robot16, pipe16), LONG_TARGET_S, args.repeats)}
+            16: insertion_figures(robot16, pipe16, planner16, LONG_TARGET_S, args.repeats)}
     for n, (gen, total, ins) in rows.items():
         rep = ins.report
         assert rep is not None

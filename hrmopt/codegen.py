@@ -338,6 +338,21 @@ class BufferedLater:
         """The compiled function is in use."""
         return self.function is not self.interpreted
 
+    def compile(self, wait: bool = True) -> bool:
+        """Start the background compile now (if not started); with ``wait``, block until it is done.
+
+        Returns True if the compiled function is in use (never with ``compile_after=None``).
+        """
+        if self._compile_after is None:
+            return False
+        if self._later is None:
+            self._later = background_function(self.interpreted)
+        if wait:
+            self._later.wait()
+        if self._later.function is not self.function:
+            self._bind(self._later.function)
+        return self.is_compiled
+
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         """Evaluate; returns the flat output buffers (valid until the next call: copy what you keep)."""
         self._calls += 1

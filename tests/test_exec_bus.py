@@ -273,8 +273,9 @@ def test_lost_rail_link_stops_the_rail_by_its_communication_timeout(hrm: HRM) ->
                            faults=[Fault("rail_disconnect", after_writes=12)]) as hw:
         result = Executor(hw.config, time_scale=3.0).run(traj)
         assert result.error_type == "CommunicationError" and result.error_device == "rail"
-        assert hw.rail.comm_timeout_ms == 1000 and hw.rail.enabled  # the stop never reached the drive
-        deadline = time.perf_counter() + 3.0
+        assert hw.rail.comm_timeout_ms == hw.config.rail.comm_timeout_ms == 3000  # 1 s stretched by the time scale
+        assert hw.rail.enabled  # the stop never reached the drive
+        deadline = time.perf_counter() + 4.0
         while hw.rail.alarm_code == 0 and time.perf_counter() < deadline:
             time.sleep(0.02)
         assert hw.rail.alarm_code == COMM_TIMEOUT_ALARM and not hw.rail.running

@@ -19,7 +19,7 @@ pipe_mod = pytest.importorskip("hrmopt.pipe")
 if not hasattr(crawl, "crawl_in") or not hasattr(crawl, "plan_insertion"):
     pytest.skip("hrmopt.crawl has no crawl_in / plan_insertion yet", allow_module_level=True)
 
-SCALE = 10.0
+SCALE = 5.0  # 10x starved the emulator process on this 2-core machine (missed status packets)
 PERIOD_S = 0.1  # command period on the bus: the planner samples far more finely
 
 

@@ -17,9 +17,9 @@ clearance certificate of the returned path (:mod:`hrmopt.certificate`; it
 bounds the motion between the path's states, so no densification); for
 Optimize ``ConfigurationPlanner.solve``; for Optimize + SCA ``plan_insertion``
 (configuration, crawl, certificate). Problem setup is excluded for all (the
-NLP is built once before, like the OMPL problem and the validator's compiled
-code; one untimed Optimize + SCA run first builds what the crawl builds on
-first use). A failed run counts with its elapsed time (about the limit) in the
+NLP is built and its SQP compiled to C once before, like the OMPL problem and
+the validator's compiled code; one untimed Optimize + SCA run first builds what
+the crawl builds on first use). A failed run counts with its elapsed time (about the limit) in the
 median, so a median over runs that mostly failed is a lower bound (shown with ">=").
 """
 
@@ -360,6 +360,10 @@ def run_table2(quick: bool, out_dir: Path, seeds: int | None = None, time_limit_
         problem = RRTProblem(robot, pipe, dict(config.target), config.rrt)
         planner = ConfigurationPlanner(robot, pipe, d_safe=config.rrt.d_safe)
         progress(f"[{time.perf_counter() - t_start:7.1f} s] {name}: NLP built in {planner.build_time_s:.2f} s")
+        t_compile = time.perf_counter()  # set-up, not timed: the SQP's C driver, once per machine (cached on disk)
+        compiled = planner.compile_sqp(wait=True)
+        progress(f"[{time.perf_counter() - t_start:7.1f} s] {name}: SQP compiled to C: {compiled} "
+                 f"({time.perf_counter() - t_compile:.1f} s, 0 if cached)")
         _optimize_row(planner, problem.validator, dict(config.target), 0, with_sca=True)  # one-off set-up work
         for k in range(config.seeds):  # interleaved, so that the load of a shared machine hits every method alike
             report(_optimize_row(planner, problem.validator, dict(config.target), k, with_sca=False))

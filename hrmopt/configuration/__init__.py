@@ -2,7 +2,8 @@
 
 Modules: :mod:`.options` (what is fixed when the NLP is built), :mod:`.blocks` (named
 constraint blocks), :mod:`.nlp` (variables, parameters, blocks, checked points),
-:mod:`.guess` (initial guesses), :mod:`.sqp` (the optional SQP on ProxQP),
+:mod:`.guess` (initial guesses), :mod:`.sqp` (the dense SQP, the default solver) and
+:mod:`.sqp_native` (its iteration in C), :mod:`.report` (the checks of a solution),
 :mod:`.planner` (solve and check), :mod:`.result`.
 
 Decision variables ``x = [q, t, u, s]``:
@@ -31,9 +32,9 @@ The target (and the previous configuration of Eq. 13, the camera axis, the
 objective weights) are NLP parameters, the joint-change and rail limits are
 bounds: the NLP is built once per robot, pipe and options and reused.
 
-Ipopt solves the NLP; with ``solver="sqp"`` plain Eq. 12 solves run first a SQP on
-ProxQP (:mod:`.sqp`) on the same NLP, and Ipopt solves it when the SQP does not
-converge or its solution fails the checks.
+Plain Eq. 12 solves run a dense SQP (:mod:`.sqp`, compiled to C after a few solves) on
+the NLP, and Ipopt solves it when the SQP does not converge or its solution fails the
+checks (``solver="ipopt"``: Ipopt only; Eq. 13 solves always use Ipopt).
 """
 
 from .nlp import ConfigurationNLP

@@ -91,12 +91,12 @@ class ChainLayer:
             dq = ca.mtimes(J.T, ca.solve(ca.mtimes(J, J.T) + 1e-4 * ca.SX.eye(3), err))
             dq = ca.if_else(ca.norm_2(err) < PULL_TOLERANCE_M, ca.SX.zeros(n), dq)
             qv = ca.vertcat(qv[0], ca.fmin(ca.fmax(qv[1:] + dq, lower[1:]), upper[1:]))
-        self.function = ca.Function(f"lay_chain_{n}", [rail, aims, target], [qv], {"cse": True})
-        self._call = BufferedLater(self.function, 5 if codegen else None)
+        self.function = BufferedLater(ca.Function(f"lay_chain_{n}", [rail, aims, target], [qv], {"cse": True}),
+                                      5 if codegen else None)
 
     def __call__(self, rail_m: float, aims: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The configuration for the rail position, aim points (n, 3) [m] and target (3,) [m]."""
-        (q,) = self._call(np.array([rail_m]), np.asarray(aims, dtype=float).ravel(), target)  # (n, 3) row-major = 3 x n column-major
+        (q,) = self.function(np.array([rail_m]), np.asarray(aims, dtype=float).ravel(), target)  # (n, 3) row-major = 3 x n column-major
         return q.copy()
 
 

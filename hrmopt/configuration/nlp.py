@@ -148,7 +148,7 @@ class ConfigurationNLP:
         self.tip_fn = ca.Function("tip", [q], [p_tip, R_tip[:, 0]], ["q"], ["p", "axis"])
         # x0's arc lengths: the closest centerline arc length of each link end (Pipe.casadi_closest)
         end_s, _ = pipe.casadi_closest(ca.horzcat(*[pt for pt, _ in points[:n]]))
-        self._end_arc_lengths = BufferedLater(ca.Function("end_arc_lengths", [q], [end_s.T]),
+        self.end_arc_lengths = BufferedLater(ca.Function("end_arc_lengths", [q], [end_s.T]),
                                               5 if options.sqp_codegen else None)
 
         theta, dtheta = q[1:], q[1:] - q_prev[1:]
@@ -238,5 +238,5 @@ class ConfigurationNLP:
         x0[lay.q] = q0
         x0[lay.t] = np.abs(q0[1:]) + 1e-3 if lay.n_abs else []
         x0[lay.u] = np.abs(q0[1:] - q_prev[1:]) + 1e-3 if lay.n_change else []
-        x0[lay.s] = self._end_arc_lengths(q0)[0]
+        x0[lay.s] = self.end_arc_lengths(q0)[0]
         return x0

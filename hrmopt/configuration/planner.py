@@ -76,12 +76,20 @@ class ConfigurationPlanner:
         return link_rho_m(self.robot, self.pipe, self.options)
 
     def compile_sqp(self, wait: bool = True) -> bool:
-        """Compile the SQP's functions to C now instead of after a few solves (see :mod:`hrmopt.configuration.sqp`).
+        """Compile the fast path to C now instead of after a few solves.
 
-        Returns True once the compiled functions are in use (False with ``solver="ipopt"``,
-        ``sqp_codegen=False``, or while compiling when ``wait`` is False).
+        The SQP's C driver (:mod:`hrmopt.configuration.sqp_native`) and the small functions
+        around it (initial guess, arc lengths, result checks, objective): each is compiled once
+        per machine in a detached process and cached on disk. Returns True once all of them are
+        in use (False with ``solver="ipopt"`` or ``sqp_codegen=False``, or while compiling when
+        ``wait`` is False).
         """
-        return self._sqp.compile(wait) if self._sqp is not None else False
+        small = [self.checker.function, self._layer.function, self._project, self._objective,
+                 self.nlp.end_arc_lengths]
+        started = [fn.compile(wait=False) for fn in small]  # all builds run side by side
+        sqp = self._sqp.compile(wait) if self._sqp is not None else False
+        done = [fn.compile(wait) for fn in small] if wait else started
+        return bool(sqp and all(done))
 
     def initial_guess(self, target: np.ndarray, helix_phase_rad: float | None = None) -> np.ndarray:
         """The chain laid along the centerline (or a helix) towards ``target`` (:func:`.guess.initial_guess`)."""

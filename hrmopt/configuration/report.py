@@ -62,11 +62,11 @@ class SolutionChecker:
         out = ca.vertcat(tip, axis, ca.sqrt(larger(d2, 0.0)).T, lower, lipschitz)
         name = f"report_{nlp.pipe.name}_{robot.n_joints}".replace("-", "_")
         self.interpreted = ca.Function(name if name.isidentifier() else "report", [q], [out], {"cse": True})
-        self._fn = BufferedLater(self.interpreted, COMPILE_AFTER if codegen else None)
+        self.function = BufferedLater(self.interpreted, COMPILE_AFTER if codegen else None)
 
     def __call__(self, q: np.ndarray, link_margin_m: np.ndarray | None = None) -> SolutionReport:
         """The report of the finite configuration ``q``; ``link_margin_m`` (n,) is subtracted per link."""
-        (out,) = self._fn(q)
+        (out,) = self.function(q)
         n, m = self.n, self.n_points
         lower, lipschitz = out[6 + m:6 + m + n].copy(), out[6 + m + n:]
         if np.any(lipschitz > 0.5):  # a loose bound: the certifier bisects instead

@@ -169,6 +169,10 @@ MIN_SETTLE_WALL_S = 0.3
 MAX_WATCHDOG_MS = 2540
 
 
+#: Largest rail communication timeout the host writes to the emulated drive [ms] (the configuration's limit).
+MAX_COMM_TIMEOUT_MS = 60000
+
+
 def _host_config(cfg: HardwareConfig, time_scale: float) -> HardwareConfig:
     """The configuration the host uses against the emulator.
 
@@ -177,14 +181,18 @@ def _host_config(cfg: HardwareConfig, time_scale: float) -> HardwareConfig:
     kept at :data:`MIN_SETTLE_WALL_S` of wall clock at least. The Bus Watchdog the host writes to
     the servos is simulated time too (500 ms at 5x is 100 ms of wall clock: one late status packet
     and its retry on a loaded machine trip it, and the tripped servos freeze their goals mid-run):
-    it is stretched by the time scale, to the register's largest value (127 x 20 ms) at most.
+    it is stretched by the time scale, to the register's largest value (127 x 20 ms) at most, and
+    so is the rail drive's communication timeout (to :data:`MAX_COMM_TIMEOUT_MS` at most).
     """
     settle = max(cfg.execution.settle_timeout_s, MIN_SETTLE_WALL_S * time_scale)
-    bus = cfg.bus
+    bus, rail = cfg.bus, cfg.rail
     if bus.watchdog_ms > 0:
         stretched = 20 * math.ceil(bus.watchdog_ms * time_scale / 20)
         bus = replace(bus, watchdog_ms=min(MAX_WATCHDOG_MS, max(bus.watchdog_ms, stretched)))
-    return replace(cfg, bus=bus, execution=replace(cfg.execution, settle_timeout_s=settle))
+    if rail.comm_timeout_ms > 0:  # likewise the rail drive's communication timeout (1 s at 10x: 100 ms of wall clock)
+        stretched = math.ceil(rail.comm_timeout_ms * time_scale)
+        rail = replace(rail, comm_timeout_ms=min(MAX_COMM_TIMEOUT_MS, max(rail.comm_timeout_ms, stretched)))
+    return replace(cfg, bus=bus, rail=rail, execution=replace(cfg.execution, settle_timeout_s=settle))
 
 
 @contextmanager
