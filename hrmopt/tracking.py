@@ -349,7 +349,7 @@ class Tracker:
         info = self._qp.results.info
         if info.status != _QP_SOLVED:
             raise TrackingError(f"tracking QP not solved ({info.status.name}): no safe command")
-        return np.array(self._qp.results.x)
+        return np.clip(np.array(self._qp.results.x), lo, hi)  # ProxQP meets the box to its tolerance only
 
 
 @dataclass(frozen=True)
@@ -412,7 +412,7 @@ def track(tracker: Tracker, q_start: np.ndarray, waypoints: np.ndarray, q_plan: 
             except TrackingError as exc:
                 partial = _run(tracker, q, qs, tips, refs, clear, seg, due, times)
                 raise TrackingError(str(exc), step=len(qs) - 1, partial=partial) from exc
-            q = q + q_dot * dt
+            q = np.clip(q + q_dot * dt, tracker.q_lower, tracker.q_upper)  # never past a limit, not even by rounding
             times.append(time.perf_counter() - t0)
             tasks = tracker.last
             assert tasks is not None

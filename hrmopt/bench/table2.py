@@ -111,6 +111,16 @@ def _row(method: str, pipe: str, seed: int, success: bool, time_s: float, **extr
     return row
 
 
+def _compiled_planner(robot: HRM, pipe: Pipe, d_safe: float, progress: Any, t_start: float) -> ConfigurationPlanner:
+    """The configuration planner, built and its SQP compiled to C (set-up, not timed; cached on disk)."""
+    planner = ConfigurationPlanner(robot, pipe, d_safe=d_safe)
+    t0 = time.perf_counter()
+    compiled = planner.compile_sqp(wait=True)
+    progress(f"[{time.perf_counter() - t_start:7.1f} s] {pipe.name}: NLP built in {planner.build_time_s:.2f} s, "
+             f"SQP compiled to C: {compiled} ({time.perf_counter() - t0:.1f} s, 0 if cached)")
+    return planner
+
+
 def _optimize_row(planner: ConfigurationPlanner, validator: StateValidator, target: Any, rep: int,
                   with_sca: bool) -> dict[str, Any]:
     """One run of Optimize (``planner.solve``) or of Optimize + SCA (:func:`hrmopt.plan_insertion`)."""
@@ -358,12 +368,7 @@ def run_table2(quick: bool, out_dir: Path, seeds: int | None = None, time_limit_
     for name in config.pipes:
         pipe = pipes[name] = Pipe.load(name)
         problem = RRTProblem(robot, pipe, dict(config.target), config.rrt)
-        planner = ConfigurationPlanner(robot, pipe, d_safe=config.rrt.d_safe)
-        progress(f"[{time.perf_counter() - t_start:7.1f} s] {name}: NLP built in {planner.build_time_s:.2f} s")
-        t_compile = time.perf_counter()  # set-up, not timed: the SQP's C driver, once per machine (cached on disk)
-        compiled = planner.compile_sqp(wait=True)
-        progress(f"[{time.perf_counter() - t_start:7.1f} s] {name}: SQP compiled to C: {compiled} "
-                 f"({time.perf_counter() - t_compile:.1f} s, 0 if cached)")
+        planner = _compiled_planner(robot, pipe, config.rrt.d_safe, progress, t_start)
         _optimize_row(planner, problem.validator, dict(config.target), 0, with_sca=True)  # one-off set-up work
         for k in range(config.seeds):  # interleaved, so that the load of a shared machine hits every method alike
             report(_optimize_row(planner, problem.validator, dict(config.target), k, with_sca=False))

@@ -194,14 +194,19 @@ class DenseSqp:
         self._solves += 1
         if self._solves == self.settings.compile_after:
             self.compile(wait=False)
-        st = self.settings
-        iters = st.max_iter if max_iter is None else max_iter
+        iters = self.settings.max_iter if max_iter is None else max_iter
         if self.compiled:
             assert self._native is not None
             out = self._native.solve(x0, p, lbx, ubx, lbg, ubg, self._lam_g, self._settings_vector(iters))
             self._lam_g = out.lam_g if out.converged else np.zeros(self.n_g)
             return SqpResult(out.x, out.converged, out.iterations, out.status, out.lam_g,
                              time.perf_counter() - t_start)
+        return self._solve_python(x0, p, lbx, ubx, lbg, ubg, iters, t_start)
+
+    def _solve_python(self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                      ubg: np.ndarray, iters: int, t_start: float) -> SqpResult:
+        """The SQP iteration in Python (``sqp_driver.c`` does the same in C)."""
+        st = self.settings
         x = np.clip(np.asarray(x0, dtype=float), lbx, ubx)
         lam = self._lam_g.copy()
         mu = np.zeros(self.n_g)
