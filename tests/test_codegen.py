@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import casadi as ca
+import numpy as np
 import pytest
 
 from hrmopt import _codegen_worker as worker
@@ -101,3 +102,18 @@ def test_concurrent_processes_leave_one_valid_library(cache):
     assert all(o == ["External", "25.0"] for o in outs)  # every process ends with the compiled function
     libs = [p for p in cache.iterdir() if p.suffix == ".so"]
     assert len(libs) == 1 and worker.library_is_valid(libs[0]) and _leftovers(cache) == []
+
+
+def test_buffered_function_compiles_after_its_calls_and_keeps_its_values(cache):
+    """BufferedLater: interpreted at once, compiled in the background after `compile_after` calls, same values."""
+    x = ca.SX.sym("x", 3, 2)
+    fn = ca.Function("hrmopt_test_buffered", [x, ca.SX.sym("y")], [ca.vec(x) * 2.0, ca.sumsqr(x)])
+    call = codegen.BufferedLater(fn, compile_after=2)
+    data = [float(v) for v in range(6)]
+    first = [o.copy() for o in call(np.array(data), np.zeros(1))]  # column-major, flat
+    np.testing.assert_allclose(first[0], 2.0 * np.array(data))
+    assert first[1][0] == sum(v * v for v in data) and not call.is_compiled
+    call(np.array(data), np.zeros(1))  # the second call starts the build
+    assert call.compile(wait=True) and call.is_compiled
+    np.testing.assert_allclose(call(np.array(data), np.zeros(1))[0], first[0])
+    assert not codegen.BufferedLater(fn, compile_after=None).compile()  # never compiles

@@ -248,3 +248,39 @@ def test_a_pipe_too_narrow_for_the_capsules_says_so(robot: HRM) -> None:
     narrow = Pipe.from_dict({"name": "narrow", "radius": 0.02, "segments": [{"straight": 0.5}]})
     with pytest.raises(InputError, match="too narrow for the robot's link capsules"):
         plan_configuration(robot, narrow, {"s": 0.3})
+
+
+def test_solution_checks_agree_with_the_certifier_and_coal(robot: HRM, pipes: dict, planners: dict) -> None:
+    """The compiled checks of a result: per-link bounds within the certifier's tolerance of its bisection,
+    never above Coal; exact centerline distances of the checked points; the tip by Pinocchio."""
+    rng = np.random.default_rng(5)
+    for name, pipe in pipes.items():
+        planner = planners[name]
+        base = [planner.solve({"s": s}).q for s in REFERENCE_S]
+        qs = [q + np.r_[0.0, rng.normal(0.0, 0.05, robot.n_joints)] for q in base for _ in range(4)]
+        for q in base + qs:
+            report = planner.checker(q)
+            bisected = planner.certifier.configuration_bounds(q[None, :])[0]
+            # Both are lower bounds: the fine parts within the tolerance on every link, the bisection only on the
+            # links that may hold the minimum (it stops refining the others), so they agree at the minimum.
+            tol = planner.certifier.tolerance_m
+            assert np.all(report.link_clearance_m >= bisected - tol - 1e-9)
+            assert abs(report.link_clearance_m.min() - bisected.min()) <= tol + 1e-9
+            coal = ClearanceChecker(robot, pipe)(q)
+            assert np.all(report.link_clearance_m <= coal.per_link_m + 1e-9)
+            points = np.array(planner.nlp.point_fn(q)).T
+            np.testing.assert_allclose(report.point_distances_m, pipe.distances_to_centerline(points), atol=1e-12)
+            np.testing.assert_allclose(report.tip_m, robot.tip_position(q), atol=1e-12)
+
+
+def test_initial_guess_lays_the_chain_inside_and_pulls_the_tip(robot: HRM, pipes: dict, planners: dict) -> None:
+    """The compiled chain layer: joints within their limits, the tip pulled onto the target (or nearly)."""
+    for name, pipe in pipes.items():
+        for s in (0.3, *REFERENCE_S):
+            for phase in (None, 0.0, math.pi / 2):
+                target = pipe.target({"s": s, "offset": [0.01, -0.01]})
+                q0 = planners[name].initial_guess(target, phase)
+                assert robot.within_limits(q0)
+                assert np.linalg.norm(robot.tip_position(q0) - target) <= 0.02
+                straight = robot.q_straight(q0[0])
+                assert np.linalg.norm(robot.tip_position(q0) - target) < np.linalg.norm(robot.tip_position(straight) - target)

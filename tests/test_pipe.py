@@ -141,3 +141,19 @@ def test_wall_mesh_vertices_lie_on_the_wall(pipe2: Pipe) -> None:
     np.testing.assert_allclose(d, pipe2.radius_m, atol=1e-12)
     assert t.max() < len(v)
     assert 0 < pipe2.wall_tolerance_m < 2e-4
+
+
+@pytest.mark.parametrize("name", ["pipe1", "pipe2", "sbend"])
+def test_casadi_closest_matches_numeric(pipes: dict, name: str) -> None:
+    """Pipe.casadi_closest (the x0 arc lengths, the guess's projection) is closest_arc_lengths, extensions included."""
+    pipe = pipes.get(name) or Pipe.from_dict({"name": "sbend", "radius": 0.1, "segments": [
+        {"straight": 0.2}, {"bend": {"angle_deg": 50, "radius": 0.25, "plane_deg": 0}},
+        {"bend": {"angle_deg": 50, "radius": 0.25, "plane_deg": 180}}, {"straight": 0.4}]})
+    rng = np.random.default_rng(3)
+    pts = pipe.points(rng.uniform(-0.4, pipe.length_m + 0.4, 200)) + rng.normal(0.0, 0.05, (200, 3))
+    P = ca.SX.sym("P", 3, len(pts))
+    s_sx, d2_sx = pipe.casadi_closest(P)
+    s_num, d_num = pipe.closest_arc_lengths(pts)
+    s_c, d2_c = (np.array(v).ravel() for v in ca.Function("closest", [P], [s_sx, d2_sx])(pts.T))
+    np.testing.assert_allclose(np.sqrt(d2_c), d_num, atol=1e-12)
+    np.testing.assert_allclose(s_c, s_num, atol=1e-12)

@@ -7,7 +7,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Any
 
 import casadi as ca
@@ -53,8 +53,6 @@ class ConfigurationPlanner:
         self.certifier = certifier_for(robot, pipe)
         t0 = time.perf_counter()
         self.nlp = nlp = ConfigurationNLP(robot, pipe, opts)
-        self.checker = SolutionChecker(nlp, self.certifier, codegen=opts.sqp_codegen)
-        self._layer = chain_layer(robot, opts.sqp_codegen)
         self._objective = BufferedLater(nlp.f_fn, 5 if opts.sqp_codegen else None)
         point = ca.SX.sym("point", 3)
         self._project = BufferedLater(ca.Function("project", [point], [pipe.casadi_closest(point)[0]]),
@@ -62,12 +60,27 @@ class ConfigurationPlanner:
         self._ipopt_opts = _ipopt_options(opts)
         self._solver = self._make_solver("hrm_configuration", nlp.lean)
         self._solver_full: ca.Function | None = None  # Eq. 13 / camera axis: built on first use
-        self._sqp: DenseSqp | None = None
-        if opts.solver == "sqp":  # the same lean NLP; its first 3 rows, the tip, are the equalities
-            self._sqp = DenseSqp("hrm_configuration", nlp.x, nlp.p, nlp.f, nlp.lean.g, n_eq=3,
-                                 settings=SqpSettings(max_iter=opts.sqp_max_iter), codegen=opts.sqp_codegen)
         self.build_time_s = time.perf_counter() - t0
         log.debug("configuration NLP built in %.3f s (%d variables)", self.build_time_s, nlp.layout.size)
+
+    # Built on first use: planners that only lend their NLP (the inspection's) never pay for them.
+    @cached_property
+    def checker(self) -> SolutionChecker:
+        """The checks of a solution (:mod:`.report`)."""
+        return SolutionChecker(self.nlp, self.certifier, codegen=self.options.sqp_codegen)
+
+    @cached_property
+    def _layer(self) -> ChainLayer:
+        return chain_layer(self.robot, self.options.sqp_codegen)
+
+    @cached_property
+    def _sqp(self) -> DenseSqp | None:
+        """The SQP on the lean NLP (its first 3 rows, the tip, are the equalities); None with ``solver="ipopt"``."""
+        if self.options.solver != "sqp":
+            return None
+        nlp = self.nlp
+        return DenseSqp("hrm_configuration", nlp.x, nlp.p, nlp.f, nlp.lean.g, n_eq=3,
+                        settings=SqpSettings(max_iter=self.options.sqp_max_iter), codegen=self.options.sqp_codegen)
 
     def link_rho_m(self) -> float:
         """Admissible distance of interior link points from the centerline [m]."""
