@@ -33,10 +33,10 @@ failed line search) it reports non-convergence and the
 caller falls back to another solver.
 
 The CasADi functions are evaluated into preallocated buffers. After
-``compile_after`` solves they are compiled to C in a background thread
-(:func:`hrmopt.codegen.compiled_function`, cached on disk: later processes
-load them at once) and swapped in between two solves; until then they run
-interpreted, which is slower but gives the same iterates.
+``compile_after`` solves the whole iteration is compiled to C with them
+(:mod:`.sqp_native`, in a detached process, cached on disk: in a later process the
+library is loaded at that solve) and used from the next solve on; until then the
+iteration runs in Python, which is slower but takes the same iterates.
 """
 
 from __future__ import annotations
