@@ -160,12 +160,14 @@ static int sqp_refactor(sqp_qp_t* s) {
   return k ? sqp_chol(k, s->m) : 0;
 }
 
-/* Solve the QP; d (n) and the row multipliers lam (NG, CasADi's sign: > 0 at an upper bound). 0 on success. */
+/* Solve the QP; d (n) and the row multipliers lam (NG, CasADi's sign: > 0 at an upper bound).
+ * Returns 0 at the optimum; else 1 (G not positive definite), 2 (dependent equality rows), 3 (infeasible),
+ * 4 or 5 (the active set degenerate), 6 (step limit). */
 static int sqp_qp(sqp_qp_t* s, const casadi_real* g, const casadi_real* c, const casadi_real* jac,
                   const casadi_real* lo, const casadi_real* hi, const casadi_real* lb, const casadi_real* ub,
                   casadi_real* d, casadi_real* lam) {
   const int n = SQP_N;
-  casadi_real np_[SQP_N], v[SQP_N], z[SQP_N], r[SQP_KMAX], tmp[SQP_KMAX];
+  casadi_real np_[SQP_N], v[SQP_N], z[SQP_N], r[SQP_KMAX];
   memcpy(s->l, g, n * n * sizeof(casadi_real));
   if (sqp_chol(n, s->l)) return 1;
   for (int i = 0; i < SQP_NG; ++i) {
@@ -176,7 +178,8 @@ static int sqp_qp(sqp_qp_t* s, const casadi_real* g, const casadi_real* c, const
   for (int j = 0; j < n; ++j) d[j] = -c[j];
   sqp_chol_solve(n, s->l, d); /* unconstrained minimum */
   s->k = 0;
-  for (int step = 0; step < 10 * (SQP_NC + SQP_NEQ); ++step) {
+  int optimal = 0;
+  for (int step = 0; step < 10 * (SQP_NC + SQP_NEQ) && !optimal; ++step) {
     /* the constraint to add: the next equality, else the most violated inequality */
     int p = 0, is_eq = 0;
     casadi_real worst = 1e-12;
@@ -198,7 +201,7 @@ static int sqp_qp(sqp_qp_t* s, const casadi_real* g, const casadi_real* c, const
         for (int j = 0; j < n; ++j) val += np_[j] * d[j];
         if (val > worst) { worst = val; p = id; have = 1; }
       }
-      if (!have) break; /* optimal */
+      if (!have) { optimal = 1; break; } /* no violated constraint left */
     }
     sqp_normal(jac, s, p, np_);
     casadi_real up = 0; /* multiplier of p */
@@ -263,9 +266,9 @@ static int sqp_qp(sqp_qp_t* s, const casadi_real* g, const casadi_real* c, const
       }
       s->k--;
       if (sqp_refactor(s)) return 5;
-      (void)tmp;
     }
   }
+  if (!optimal) return 6;
   for (int i = 0; i < SQP_NG; ++i) lam[i] = 0;
   for (int a = 0; a < s->k; ++a) {
     int id = s->act[a];
