@@ -17,7 +17,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..codegen import CompiledLater
+from ..codegen import BufferedLater, CompiledLater
 
 #: The C source of the driver (appended to the generated functions).
 DRIVER_SOURCE = Path(__file__).with_name("sqp_driver.c")
@@ -60,7 +60,7 @@ class NativeSqp:
         source = gen.dump() + "\n" + header + DRIVER_SOURCE.read_text()
         self._later = CompiledLater(eval_fn, source.encode(), ".c", lambda lib: ca.external(self.name, str(lib)),
                                     probe=False, name=self.name)
-        self._buffer: tuple[list[np.ndarray], list[np.ndarray], object] | None = None
+        self._call: BufferedLater | None = None  # the loaded driver, called through buffers
 
     @property
     def ready(self) -> bool:
@@ -74,19 +74,7 @@ class NativeSqp:
     def solve(self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
               ubg: np.ndarray, lam0: np.ndarray, settings: np.ndarray) -> NativeOutcome:
         """Run the driver (only when :attr:`ready`); ``settings`` as in ``sqp_driver.c``."""
-        if self._buffer is None:
-            fn = self._later.function
-            args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-            outs = [np.zeros(fn.nnz_out(j)) for j in range(fn.n_out())]
-            buffer, trigger = fn.buffer()
-            for i, a in enumerate(args):
-                buffer.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-            for j, r in enumerate(outs):
-                buffer.set_res(j, memoryview(r))  # type: ignore[call-arg, arg-type]
-            self._buffer = (args, outs, (fn, buffer, trigger))
-        args, outs, (_, _, trigger) = self._buffer  # type: ignore[misc]
-        for buf, value in zip(args, (x0, p, lbx, ubx, lbg, ubg, lam0, settings)):
-            buf[:] = value
-        trigger()  # type: ignore[operator]
-        x, lam, info = outs
+        if self._call is None:
+            self._call = BufferedLater(self._later.function, compile_after=None)  # already compiled
+        x, lam, info = self._call(x0, p, lbx, ubx, lbg, ubg, lam0, settings)
         return NativeOutcome(x.copy(), lam.copy(), bool(info[0] > 0.5), int(info[1]), STATUS.get(int(info[2]), "unknown"))
