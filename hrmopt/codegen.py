@@ -313,7 +313,8 @@ class BufferedLater:
     first call after its library is ready. ``compile_after=None`` never compiles.
 
     Args:
-        fn: The function (numeric inputs and outputs; matrices are passed and returned column-major, flat).
+        fn: The function. Inputs may be flat (column-major) or matrices; :meth:`__call__`
+            returns the flat output buffers, :attr:`shaped` views of them in each output's shape.
         compile_after: Calls before the background compile starts.
     """
 
@@ -327,6 +328,7 @@ class BufferedLater:
         self.function = fn
         self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.outs = [np.zeros(fn.nnz_out(j)) for j in range(fn.n_out())]
+        self.shaped = [r.reshape(fn.size_out(j), order="F") for j, r in enumerate(self.outs)]
         self._buffer, self._trigger = fn.buffer()
         for i, a in enumerate(self.args):
             self._buffer.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
@@ -361,6 +363,6 @@ class BufferedLater:
         if self._later is not None and self._later.function is not self.function:
             self._bind(self._later.function)
         for buf, value in zip(self.args, args):
-            buf[:] = value
+            buf[:] = value.ravel(order="F") if np.ndim(value) == 2 else value  # a view for F-ordered arrays
         self._trigger()
         return self.outs

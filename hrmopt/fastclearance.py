@@ -241,9 +241,7 @@ class FastClearance:
     def __init__(self, certifier: Certifier, d_safe: float) -> None:
         robot, pipe = certifier.robot, certifier.pipe
         self.certifier, self.d_safe = certifier, float(d_safe)
-        self.links = links = LinkBounds(certifier)
-        self.offset_m, self.lengths_m, self.fine_parts = links.offset_m, links.lengths_m, links.fine_parts
-        self.fine_sag_m = links.fine_sag_m
+        self.links = LinkBounds(certifier)
         name = f"clearance_{pipe.name}".replace("-", "_")
         name = name if name.isidentifier() else "clearance"
         n, nq = robot.n_joints, robot.nq
@@ -269,7 +267,7 @@ class FastClearance:
     def _fine(self, link: int, name: str) -> ca.Function:
         """q -> [L_link, 1 if it used the Lipschitz bound] with the fine parts (the second stage)."""
         q = ca.SX.sym("q", self.certifier.robot.nq)
-        _, lower, lipschitz, _ = self.links.symbolic(q, [link], [self.fine_parts[link]])
+        _, lower, lipschitz, _ = self.links.symbolic(q, [link], [self.links.fine_parts[link]])
         return ca.Function(name, [q], [ca.vertcat(lower, lipschitz)], {"cse": True})
 
     # ------------------------------------------------------------ evaluation

@@ -241,4 +241,4 @@ def test_compiled_and_interpreted_batch_agree(robot, pipe1, validator, q_planned
         fast._generation = -1  # rebind the compiled functions
     assert np.all(np.isfinite(compiled))
     np.testing.assert_allclose(compiled, interpreted, rtol=0.0, atol=1e-12)
-    assert fast.fine_parts == [26] * 8 and fast.fine_sag_m <= validator.certifier.tolerance_m  # 10 * (0.1/26)^2 / 8
+    assert fast.links.fine_parts == [26] * 8 and fast.links.fine_sag_m <= validator.certifier.tolerance_m  # 10 * (0.1/26)^2 / 8

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -100,6 +101,12 @@ class ChainLayer:
         return q.copy()
 
 
+@lru_cache(maxsize=32)
+def chain_layer(robot: HRM, codegen: bool) -> ChainLayer:
+    """The :class:`ChainLayer` of ``robot``, built once (shared by its planners)."""
+    return ChainLayer(robot, codegen)
+
+
 def initial_guess(robot: HRM, pipe: Pipe, target: np.ndarray, rail_lower_m: float, d_safe: float,
                   helix_phase_rad: float | None = None, *, s_target: float | None = None,
                   layer: ChainLayer | None = None) -> np.ndarray:
@@ -108,7 +115,7 @@ def initial_guess(robot: HRM, pipe: Pipe, target: np.ndarray, rail_lower_m: floa
     The rail is placed so that the straight arm would end at the target's arc length
     (clamped to ``[rail_lower_m, rail upper limit]``); the last two links blend their
     aims into the target; a few damped least-squares steps then move the tip onto it
-    (:class:`ChainLayer`; pass ``layer`` to reuse one, and ``s_target`` if the target's
+    (:class:`ChainLayer`, by default the robot's cached one; pass ``s_target`` if the target's
     arc length is known).
     """
     if s_target is None:
@@ -124,4 +131,4 @@ def initial_guess(robot: HRM, pipe: Pipe, target: np.ndarray, rail_lower_m: floa
             w = (i - (n - 3)) / 2.0
             aim = (1 - w) * aim + w * target
         aims[i] = aim
-    return (layer if layer is not None else ChainLayer(robot, codegen=False))(rail, aims, target)
+    return (layer if layer is not None else chain_layer(robot, codegen=True))(rail, aims, target)

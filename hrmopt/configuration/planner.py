@@ -21,7 +21,7 @@ from ..pipe import Pipe
 from ..robot import HRM
 from ..robot_file import description_to_dict
 from .sqp import DenseSqp, SqpSettings
-from .guess import ChainLayer, initial_guess
+from .guess import ChainLayer, chain_layer, initial_guess
 from .nlp import ConfigurationNLP
 from .options import TIP_TOLERANCE_M, TUBE_TOLERANCE_M, PlannerOptions
 from .report import SolutionChecker, SolutionReport
@@ -377,12 +377,6 @@ def plan_configuration(
     """
     planner = cached_planner(robot, pipe, PlannerOptions(d_safe=d_safe, **options))
     return planner.solve(target, q_init=q_init)
-
-
-@lru_cache(maxsize=32)
-def chain_layer(robot: HRM, codegen: bool) -> ChainLayer:
-    """The :class:`~.guess.ChainLayer` of ``robot``, built once (shared by its planners)."""
-    return ChainLayer(robot, codegen)
 
 
 @lru_cache(maxsize=32)

@@ -37,8 +37,7 @@ class SolutionReport:
         tip_m: Tip position (3,) [m].
         tip_axis: Unit x axis of the tip frame (3,).
         point_distances_m: Centerline distance of every checked point of the NLP, link ends first (m,) [m].
-        link_clearance_m: Certified lower bound of each link capsule's clearance (n,) [m],
-            less the link margins it was asked for.
+        link_clearance_m: Certified lower bound of each link capsule's clearance (n,) [m].
     """
 
     tip_m: np.ndarray
@@ -64,13 +63,11 @@ class SolutionChecker:
         self.interpreted = ca.Function(name if name.isidentifier() else "report", [q], [out], {"cse": True})
         self.function = BufferedLater(self.interpreted, COMPILE_AFTER if codegen else None)
 
-    def __call__(self, q: np.ndarray, link_margin_m: np.ndarray | None = None) -> SolutionReport:
-        """The report of the finite configuration ``q``; ``link_margin_m`` (n,) is subtracted per link."""
+    def __call__(self, q: np.ndarray) -> SolutionReport:
+        """The report of the configuration ``q``."""
         (out,) = self.function(q)
         n, m = self.n, self.n_points
         lower, lipschitz = out[6 + m:6 + m + n].copy(), out[6 + m + n:]
         if np.any(lipschitz > 0.5):  # a loose bound: the certifier bisects instead
             lower = self.certifier.configuration_bounds(q[None, :])[0]
-        if link_margin_m is not None:
-            lower = lower - np.asarray(link_margin_m, dtype=float)
         return SolutionReport(out[:3].copy(), out[3:6].copy(), out[6:6 + m].copy(), lower)

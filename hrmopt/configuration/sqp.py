@@ -10,9 +10,8 @@ Problem (``x`` decision variables, ``p`` parameters)::
 Each iteration solves one strictly convex QP in the step ``d`` with DAQP, the
 dual active-set solver for small dense QPs that CasADi ships (``ca.conic(...,
 "daqp")``, called through a preallocated buffer). On these QPs (17 variables,
-48 rows) it takes about 40 us where ProxQP, an augmented-Lagrangian method,
-needs 10-20 iterations and 300-900 us for the same accuracy
-(``benchmarks/plan_configuration.py`` measures the whole call)::
+48 rows) it is 4-5.5x faster than ProxQP, an augmented-Lagrangian method, warm-started
+along the same sequence (``benchmarks/sqp_breakdown.py``)::
 
     minimise    1/2 d' B d + grad f' d
     subject to  the rows linearised at x, lbx - x <= d <= ubx - x
@@ -50,7 +49,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..codegen import cache_dir
+from ..codegen import BufferedLater, cache_dir
 from .sqp_native import NativeSqp
 
 log = logging.getLogger(__name__)
@@ -105,28 +104,6 @@ class SqpResult:
     solve_time_s: float
 
 
-class _Buffered:
-    """A CasADi function evaluated into preallocated numpy arrays (no DM conversions)."""
-
-    def __init__(self, fn: ca.Function) -> None:
-        self.fn = fn
-        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        flat = [np.zeros(fn.nnz_out(j)) for j in range(fn.n_out())]
-        self._buffer, self._eval = fn.buffer()
-        for i, a in enumerate(self.args):
-            self._buffer.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        for j, r in enumerate(flat):
-            self._buffer.set_res(j, memoryview(r))  # type: ignore[call-arg, arg-type]
-        self.out = [r.reshape(fn.size_out(j), order="F") for j, r in enumerate(flat)]
-
-    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
-        """Evaluate on the leading inputs given (the others keep their values); matrices column-major."""
-        for buf, value in zip(self.args, args):
-            buf[:] = value.ravel(order="F") if value.ndim == 2 else value  # a view for F-ordered outputs
-        self._eval()
-        return self.out
-
-
 class DenseSqp:
     """SQP for ``min f s.t. lbg <= g <= ubg, lbx <= x <= ubx`` (see the module docstring).
 
@@ -150,13 +127,13 @@ class DenseSqp:
         fns = [ca.Function(f"{name}_sqp", [x, p, lam], [ca.densify(o) for o in outs]),
                ca.Function(f"{name}_sqp_merit", [x, p], [ca.densify(o) for o in (f, g)])]
         self._fns = fns
-        self._eval, self._merit = _Buffered(fns[0]), _Buffered(fns[1])
+        self._eval, self._merit = BufferedLater(fns[0], None), BufferedLater(fns[1], None)  # interpreted
         self._codegen, self._solves = codegen, 0
         self._native: NativeSqp | None = None
         qp = ca.conic(f"{name}_qp", "daqp", {"h": ca.Sparsity.dense(self.n, self.n),
                                              "a": ca.Sparsity.dense(self.n_g, self.n)},
                      {"error_on_fail": False, "daqp": {"primal_tol": st.qp_feas_tol / 100}})
-        self._qpsol = _Buffered(qp)  # inputs h, g, a, lba, uba, lbx, ubx set per QP; x0, lam_x0, lam_a0 stay 0
+        self._qpsol = BufferedLater(qp, None)  # inputs h, g, a, lba, uba, lbx, ubx set per QP; x0, lam_x0, lam_a0 stay 0
         self._lam_g = np.zeros(self.n_g)  # multiplier estimate carried over from the last converged solve
 
     # ------------------------------------------------------------ compile
@@ -213,12 +190,12 @@ class DenseSqp:
         delta = st.delta_init
         status, it = "iteration limit", 0
         for it in range(1, iters + 1):
-            f, grad_f, g, J, hess = self._eval(x, p, lam)  # its own buffers: the merit's are separate
-            grad_f = grad_f.ravel()
-            viol = _violation(g.ravel(), lbg, ubg)
+            f, grad_f, g = self._eval(x, p, lam)[:3]  # flat; its own buffers: the merit's are separate
+            J, hess = self._eval.shaped[3:]
+            viol = _violation(g, lbg, ubg)
             ev, V = np.linalg.eigh(0.5 * (hess + hess.T))
             B = (V * np.maximum(ev + delta, st.curvature_floor)) @ V.T  # convexified Lagrangian Hessian
-            step_qp = self._qp(B, grad_f, J, g.ravel(), lbg, ubg, lbx - x, ubx - x)
+            step_qp = self._qp(B, grad_f, J, g, lbg, ubg, lbx - x, ubx - x)
             if step_qp is None:
                 status = "QP not solved"
                 break
@@ -234,8 +211,8 @@ class DenseSqp:
             alpha, accepted = 1.0, False
             while alpha >= st.min_step:
                 xt = np.clip(x + alpha * d, lbx, ubx)
-                ft, gt = self._merit(xt, p)
-                viol_t = _violation(gt.ravel(), lbg, ubg)
+                ft, gt = self._merit(xt, p)  # flat: f (1,), g (m,)
+                viol_t = _violation(gt, lbg, ubg)
                 phit = float(ft.item()) + float(mu @ viol_t)
                 if phit <= phi0 + st.armijo * alpha * min(slope, 0.0) + rounding:
                     accepted = True
@@ -262,8 +239,7 @@ class DenseSqp:
         that violates its rows or bounds, so the step is checked instead.
         """
         lba, uba = lbg - g, ubg - g
-        d, _, lam_a, _ = self._qpsol(H, grad, J, lba, uba, l_box, u_box)
-        d, lam_a = d.ravel(), lam_a.ravel()
+        d, _, lam_a, _ = self._qpsol(H, grad, J, lba, uba, l_box, u_box)  # flat
         Jd = J @ d
         worst = max(float(np.max(np.maximum(lba - Jd, Jd - uba))), float(np.max(np.maximum(l_box - d, d - u_box))))
         if not (worst <= self.settings.qp_feas_tol and math.isfinite(float(lam_a.sum()))):  # NaN fails too
