@@ -1,10 +1,10 @@
-"""Benchmark of the configuration NLP (Eq. 12): the public call, Ipopt (default) vs the optional SQP, per target.
+"""Benchmark of the configuration NLP (Eq. 12): the public call, the SQP (default) vs Ipopt, per target.
 
 For each pipe it prints the first call of the default planner (build + first
-solve, SQP functions still interpreted) and the compile time of the SQP's
-functions (0 when they are cached on disk), then, per reference target, the
-median wall time of ``plan_configuration(robot, pipe, target)`` (planner
-cached, warmed up, SQP functions compiled) with the SQP and with
+solve, the SQP in Python) and the time to compile the SQP to C (0 when it is
+cached on disk: ``HRMOPT_CACHE=$(mktemp -d)`` measures it from scratch), then, per
+reference target, the median wall time of ``plan_configuration(robot, pipe, target)``
+(planner cached, warmed up, the SQP compiled) with the SQP and with
 ``solver="ipopt"``, their ratio and which solver answered; then the same on
 random targets (median, p95, success rate).
 
@@ -60,8 +60,8 @@ def main() -> None:
         t0 = time.perf_counter()
         compiled = cached_planner(robot, pipe, PlannerOptions(solver="sqp")).compile_sqp(wait=True)
         compile_s = time.perf_counter() - t0
-        print(f"{name}: first call {first_s * 1e3:.0f} ms (build + solve, {first.solver}, interpreted); "
-              f"SQP functions compiled: {compiled} ({compile_s:.1f} s, 0 if cached)")
+        print(f"{name}: first call {first_s * 1e3:.0f} ms (build + solve, {first.solver}, in Python); "
+              f"SQP compiled to C: {compiled} ({compile_s:.1f} s, 0 if cached)")
         for s in REFERENCE_S:
             tgt = {"s": s}
             for solver in ("sqp", "ipopt"):

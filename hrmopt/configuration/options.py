@@ -50,8 +50,8 @@ class PlannerOptions:
             ``"ipopt"``: Ipopt only. Solves with joint-change terms or a camera axis (Eq. 13) use Ipopt.
         sqp_max_iter: SQP iteration limit (0 always falls back to Ipopt).
         sqp_codegen: Compile the SQP to C (its iteration and functions, :mod:`hrmopt.configuration.sqp_native`)
-            in a detached process after a few solves (about 15 s once per robot, pipe and options,
-            cached on disk); it runs in Python (about 4x slower, the same iterates) until then.
+            in a detached process after a few solves (15-30 s once per robot, pipe and options,
+            cached on disk); it runs in Python (4-6x slower, the same iterates) until then.
             Also compiles the small functions of the initial guess and of the result checks.
         hardware_margin: Keep each link's clearance from the wall larger by its loaded-arm margin
             (gravity compensation's residual at the solution, :mod:`hrmopt.loading`): the points of

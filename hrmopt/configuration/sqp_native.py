@@ -1,8 +1,8 @@
 """The SQP iteration of :mod:`hrmopt.configuration.sqp` as compiled C (``sqp_driver.c``).
 
-One SQP iteration in Python costs about 200 us on this project's machine, most of it the
-overhead of some thirty small numpy and CasADi calls around 50 us of arithmetic. The driver
-does the same iteration in C: it is appended to the C that CasADi generates for the SQP's two
+One SQP iteration in Python costs 4-6x what it costs in C (``benchmarks/sqp_breakdown.py``),
+most of it the overhead of some thirty small numpy and CasADi calls. The driver does the
+same iteration in C: it is appended to the C that CasADi generates for the SQP's two
 functions (``(x, p, lam) -> (f, grad f, g, J, H)`` and ``(x, p) -> (f, g)``), compiled once per
 NLP in a detached process (:mod:`hrmopt.codegen`, cached on disk) and loaded as a CasADi
 ``external``. Its QP solver is a dense dual active-set method (Goldfarb and Idnani), exact on
