@@ -227,23 +227,24 @@ class CompiledLater:
         source: What the library is built from: C, or ``interpreted`` serialized (the worker then
             generates the C); its hash names the library.
         suffix: ``".c"`` or ``".casadi"``, what ``source`` is.
-        load: Turns a valid library into the compiled function.
+        load: Turns a valid library into the compiled function (a CasADi ``external``, or any
+            callable built from the library, e.g. a ``ctypes`` entry point).
         probe: Check the loaded function against ``interpreted`` on a fixed input (functions, not solvers).
         name: Name of the library (default: ``interpreted``'s).
     """
 
     def __init__(self, interpreted: ca.Function, source: bytes, suffix: str,
-                 load: Callable[[Path], ca.Function], probe: bool = True, name: str | None = None) -> None:
+                 load: Callable[[Path], Any], probe: bool = True, name: str | None = None) -> None:
         self.interpreted = interpreted
         self._load, self._probe = load, probe
-        self._compiled: ca.Function | None = None
+        self._compiled: Any = None
         self._unusable = False
         self._lock = threading.Lock()
         self.build = _build_for(name or interpreted.name(), source, suffix)
         self.library = self.build.library
 
     @property
-    def function(self) -> ca.Function:
+    def function(self) -> Any:
         """The compiled function if its library is loaded, else the interpreted one."""
         if self._compiled is None and not self._unusable and self.build.status() == "ready":
             with self._lock:
@@ -262,7 +263,7 @@ class CompiledLater:
         self.build.wait(timeout_s)
         return self.is_compiled
 
-    def _try_load(self) -> ca.Function | None:
+    def _try_load(self) -> Any:
         try:
             fn = self._load(self.library)
             if self._probe and not _probe_matches(fn, self.interpreted):

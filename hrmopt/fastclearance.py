@@ -3,11 +3,11 @@
 The value computed is the certifier's (:meth:`hrmopt.certificate.Certifier.configuration_bounds`,
 smallest element): the smaller of every link capsule's clearance ``R - r - tol_mesh - max d``
 over its axis and of the joint-centre margins ``R - D_safe - d(P_j)`` (Eq. 12), as a certified
-lower bound within ``tolerance_m`` of the exact value. Two stages of CasADi functions of ``q``
-(forward kinematics, then the centerline distances of points on each link axis, with the
-certifier's formulas) compiled to C:
+lower bound within ``tolerance_m`` of the exact value. Two stages, with the certifier's formulas,
+in C (``fastclearance.c``, appended to the C that CasADi generates for the forward kinematics,
+and called once for the whole batch):
 
-1. ``coarse`` (:data:`COARSE_PARTS` parts per link): per link ``U_l = R - offset - max_k d(p_k)``
+1. coarse (:data:`COARSE_PARTS` parts per link): per link ``U_l = R - offset - max_k d(p_k)``
    over the link's evaluated points, an upper bound of its clearance (the points are on the link),
    and ``L_l = U_l - sag_l``, a certified lower bound: between two points ``h`` apart the clearance
    sags by at most ``kappa h^2 / 8`` (the curvature bound of :mod:`hrmopt.certificate`, the
@@ -15,7 +15,7 @@ certifier's formulas) compiled to C:
    certifier's test in ``_best_bound``), else by the 1-Lipschitz bound ``h / 2``. The joint
    margins are exact at the joint centres. Per state ``v_up = min(min_l U_l, joint margin)``:
    only the links with ``L_l < v_up`` (candidates) can hold the minimum.
-2. ``fine[l]``: ``L_l`` of link ``l`` alone with enough parts that its sag is at most
+2. fine: ``L_l`` of link ``l`` alone with enough parts that its sag is at most
    ``tolerance_m - ROUNDING_M``, evaluated on the states where ``l`` is a candidate.
 
 Result: the minimum of the fine ``L_l`` of the candidates, the coarse ``L_l`` of the others
@@ -23,20 +23,30 @@ Result: the minimum of the fine ``L_l`` of the candidates, the coarse ``L_l`` of
 sag of the exact value. Where a candidate's fine bound had to use the Lipschitz bound and may be
 the minimum (links poking through the wall; about 1 % of random states with ``D_safe`` = 0.03 m,
 where a joint centre's margin is usually lower), the certifier computes the state instead.
+
+Pruning. A link's largest squared centerline distance is ``max_k min_i d2_i(p_k)`` over its
+points ``p_k`` and the centerline pieces ``i``, and any one piece's ``d2_i(p)`` is an upper bound
+of ``min_i d2_i(p)``. So a point is first evaluated on the piece closest to its neighbour; only
+if that value is above the running maximum can it raise the maximum, and only then is it
+evaluated on every piece. The maximum is exact (``values(..., prune=False)`` evaluates every
+point on every piece and gives the same numbers). Until the C is compiled (seconds, once per
+machine and pipe; cached), the certifier computes the values.
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 import threading
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from .certificate import Certifier
-from .codegen import compiled_function
+from .codegen import CompiledLater, compiled_function
 from .kinematics import CasadiKinematics
 from .centerline import Bend
 from .pipe import Pipe
@@ -44,14 +54,14 @@ from .robot import HRM
 
 log = logging.getLogger(__name__)
 
+#: The C of :class:`FastClearance` (appended to CasADi's code for the link ends).
+DRIVER_SOURCE = Path(__file__).with_name("fastclearance.c")
 #: Parts per link of the first stage.
 COARSE_PARTS = 4
 #: Margin kept for the rounding of two evaluations of the same value [m].
 ROUNDING_M = 1e-9
 #: Configurations per call of the compiled first stage.
 BATCH_CHUNK = 1024
-#: Configurations per call of a compiled second-stage function (fewer states: less padding).
-FINE_CHUNK = 128
 
 
 def smaller(a: ca.SX, b: ca.SX | float) -> ca.SX:
@@ -230,7 +240,11 @@ class LinkBounds:
 
 
 class FastClearance:
-    """The two stages (module docstring) for one robot, pipe, joint margin and tolerance.
+    """The two stages (module docstring) for one robot, pipe, joint margin and tolerance, in C.
+
+    The C (``fastclearance.c``, appended to CasADi's code for the link ends) is built in the
+    background (:class:`hrmopt.codegen.CompiledLater`, cached on disk); until it is loaded,
+    :meth:`values` asks the certifier, whose value the C computes.
 
     Args:
         certifier: The certifier whose value is computed (its robot, pipe, tolerance and
@@ -244,62 +258,90 @@ class FastClearance:
         self.links = LinkBounds(certifier)
         name = f"clearance_{pipe.name}".replace("-", "_")
         name = name if name.isidentifier() else "clearance"
-        n, nq = robot.n_joints, robot.nq
-        coarse = self._coarse(f"{name}_coarse")
-        fine = [chunked(self._fine(j, f"{name}_link{j + 1}"), nq, FINE_CHUNK, f"{name}_link{j + 1}_chunk")
-                for j in range(n)]
-        self.compiled = BackgroundCompiled((chunked(coarse, nq, BATCH_CHUNK, f"{name}_chunk"), *fine), name)
-        self._generation = -1
-        self._bound: list[BoundFunction] = []
-
-    # ------------------------------------------------------------ symbolic
-    def _coarse(self, name: str) -> ca.Function:
-        """q -> [L_1 .. L_n, v_up, joint margin] (the first stage)."""
-        robot, pipe = self.certifier.robot, self.certifier.pipe
         q = ca.SX.sym("q", robot.nq)
-        n = robot.n_joints
-        upper, lower, _, ends = self.links.symbolic(q, list(range(n)), [COARSE_PARTS] * n)
-        joints = pipe.radius_m - self.d_safe - ca.sqrt(larger(largest(centerline_squared_distances_sx(
-            pipe, ends[:, 1:])), 0.0))  # P_2 .. P_(n+1): exact at the centres
-        v_up = smaller(smallest(upper), joints)
-        return ca.Function(name, [q], [ca.vertcat(lower, v_up, joints)], {"cse": True})
+        ends = ca.Function(f"{name}_ends", [q], [symbolic_link_ends(robot, q)], {"cse": True})
+        self.native = CompiledLater(ends, self._source(ends, f"{name}_batch").encode(), ".c",
+                                    lambda lib: _Driver(lib, f"{name}_batch"), probe=False, name=f"{name}_batch")
 
-    def _fine(self, link: int, name: str) -> ca.Function:
-        """q -> [L_link, 1 if it used the Lipschitz bound] with the fine parts (the second stage)."""
-        q = ca.SX.sym("q", self.certifier.robot.nq)
-        _, lower, lipschitz, _ = self.links.symbolic(q, [link], [self.links.fine_parts[link]])
-        return ca.Function(name, [q], [ca.vertcat(lower, lipschitz)], {"cse": True})
+    def _source(self, ends: ca.Function, driver: str) -> str:
+        """CasADi's C for ``ends``, the constants of this robot and pipe, and ``fastclearance.c``."""
+        gen = ca.CodeGenerator(f"{driver}.c", {"with_header": False})
+        gen.add(ends)
+        pieces = _centerline_pieces(self.certifier.pipe)
+        rows = []
+        for kind, data in pieces:
+            if kind == "line":
+                p0, t, lo, hi = data
+                rows.append([*p0, *t, lo, hi, 0.0, 0.0, 0.0, 0.0])
+            else:
+                centre, e1, e2, rb, (cmax, smax) = data
+                rows.append([*centre, *e1, *e2, rb, cmax, smax])
+        sizes = {"FC_NQ": ends.nnz_in(0), "FC_NL": len(self.links.lengths_m), "FC_NPIECE": len(pieces),
+                 "FC_COARSE": COARSE_PARTS, "FC_ENDS": ends.name(), "FC_DRIVER": driver, "FC_SZ_ARG": ends.sz_arg(),
+                 "FC_SZ_RES": ends.sz_res(), "FC_SZ_IW": ends.sz_iw(), "FC_SZ_W": ends.sz_w()}
+        scalars = {"fc_radius": self.certifier.pipe.radius_m, "fc_offset": self.links.offset_m,
+                   "fc_dsafe": self.d_safe, "fc_kappa": self.certifier.kappa_per_m}
+        lines = [f"#define {key} {value}" for key, value in sizes.items()]
+        lines += [f"static const double {key} = {_c_double(value)};" for key, value in scalars.items()]
+        lines.append(f"static const double fc_length[FC_NL] = {{{', '.join(map(_c_double, self.links.lengths_m))}}};")
+        lines.append(f"static const int fc_fine[FC_NL] = {{{', '.join(map(str, self.links.fine_parts))}}};")
+        lines.append(f"static const int fc_kind[FC_NPIECE] = {{{', '.join('0' if k == 'line' else '1' for k, _ in pieces)}}};")
+        lines.append("static const double fc_piece[FC_NPIECE][12] = {"
+                     + ", ".join("{" + ", ".join(map(_c_double, row)) + "}" for row in rows) + "};")
+        return gen.dump() + "\n" + "\n".join(lines) + "\n" + DRIVER_SOURCE.read_text()
 
-    # ------------------------------------------------------------ evaluation
-    def _buffers(self) -> list[BoundFunction]:
-        generation, functions = self.compiled.current()
-        if generation != self._generation:
-            self._bound = [BoundFunction(fn) for fn in functions]
-            self._generation = generation
-        return self._bound
+    @property
+    def is_compiled(self) -> bool:
+        """True once the C is loaded (before that :meth:`values` asks the certifier)."""
+        return self.native.is_compiled
 
-    def values(self, qs: np.ndarray) -> np.ndarray:
-        """Certified signed clearance of each configuration of a finite (N, nq) array [m], shape (N,)."""
+    def needs_certifier(self, qs: np.ndarray) -> np.ndarray:
+        """Which configurations of a finite (N, nq) array :meth:`values` hands to the certifier (all until compiled)."""
         qs = np.ascontiguousarray(qs, dtype=float)
-        n = self.certifier.robot.n_joints
-        coarse, *fine = self._buffers()
-        first = run_chunked(coarse, qs, n + 2)
-        lower, v_up, joints = first[:, :n], first[:, n], first[:, n + 1]
-        candidate = lower < v_up[:, None]
-        tight, loose = np.minimum(joints, np.where(candidate, np.inf, lower).min(axis=1)), np.full(len(qs), np.inf)
-        for j, bound in enumerate(fine):
-            rows = np.flatnonzero(candidate[:, j])
-            if not len(rows):
-                continue
-            second = run_chunked(bound, qs[rows], 2)
-            lipschitz = second[:, 1] > 0.5
-            np.minimum.at(tight, rows[~lipschitz], second[~lipschitz, 0])
-            np.minimum.at(loose, rows[lipschitz], second[lipschitz, 0])
-        out = np.minimum(tight, loose)
-        redo = np.flatnonzero(loose < tight)  # a Lipschitz bound may be the minimum: h / 2 is not within tolerance
-        if len(redo):
-            out[redo] = self.certifier.configuration_bounds(qs[redo]).min(axis=1)
+        if not self.native.is_compiled:
+            return np.ones(len(qs), dtype=bool)
+        return self.native.function(qs, True)[1].astype(bool)
+
+    def values(self, qs: np.ndarray, prune: bool = True) -> np.ndarray:
+        """Certified signed clearance of each configuration of a finite (N, nq) array [m], shape (N,).
+
+        ``prune=False`` evaluates every point against every centerline piece (the same values;
+        for tests).
+        """
+        qs = np.ascontiguousarray(qs, dtype=float)
+        if not self.native.is_compiled:
+            return self.certifier.configuration_bounds(qs).min(axis=1)
+        out, redo = self.native.function(qs, prune)
+        rows = np.flatnonzero(redo)  # a Lipschitz bound may be the minimum: h / 2 is not within tolerance
+        if len(rows):
+            out[rows] = self.certifier.configuration_bounds(qs[rows]).min(axis=1)
         return out
+
+
+def _c_double(value: float) -> str:
+    """``value`` as a C double literal that reads back exactly (infinities as ``HUGE_VAL``)."""
+    value = float(value)
+    if math.isinf(value):
+        return "HUGE_VAL" if value > 0 else "(-HUGE_VAL)"
+    return repr(value)
+
+
+class _Driver:
+    """The loaded ``FC_DRIVER`` of ``fastclearance.c``: ``(qs, prune) -> (values, redo flags)``."""
+
+    def __init__(self, library: Path, name: str) -> None:
+        try:
+            self._lib = ctypes.CDLL(str(library))
+            self._fn = getattr(self._lib, name)
+        except (OSError, AttributeError) as exc:  # CompiledLater then keeps the fallback
+            raise RuntimeError(f"cannot load {name} from {library}: {exc}") from exc
+        self._fn.restype = ctypes.c_long
+        self._fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+
+    def __call__(self, qs: np.ndarray, prune: bool) -> tuple[np.ndarray, np.ndarray]:
+        values, redo = np.empty(len(qs)), np.zeros(len(qs), dtype=np.uint8)
+        self._fn(qs.ctypes.data, len(qs), int(prune), values.ctypes.data, redo.ctypes.data)
+        return values, redo
 
 
 def run_chunked(bound: BoundFunction, qs: np.ndarray, width: int) -> np.ndarray:

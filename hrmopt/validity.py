@@ -140,7 +140,7 @@ class StateValidator:
     @property
     def fast_path_compiled(self) -> bool:
         """True once the fast path and :meth:`batch` run compiled C (before that: interpreted CasADi functions)."""
-        return self._functions().current()[0] > 0 and self._clearance().compiled.generation > 0
+        return self._functions().current()[0] > 0 and self._clearance().is_compiled
 
     def wait_compiled(self, timeout_s: float | None = None) -> bool:
         """Wait (at most ``timeout_s``) for the fast path's C code; True if it is compiled.
@@ -149,7 +149,7 @@ class StateValidator:
         until then the fast path is interpreted, with the same verdicts, more slowly.
         """
         fast = self._functions().wait(timeout_s)
-        return self._clearance().compiled.wait(timeout_s) and fast
+        return self._clearance().native.wait(timeout_s) and fast
 
     def fast_verdict(self, q: State) -> float:
         """The fast path's verdict on ``q``: -2 outside the limits, -1 invalid, +1 valid, 0 undecided.
@@ -201,8 +201,6 @@ class StateValidator:
         qs = self._states(q_batch)
         if not len(qs):
             return np.empty(0)
-        if len(qs) < SMALL_BATCH:
-            return self.certifier.configuration_bounds(qs).min(axis=1)
         return self._clearance().values(qs)
 
     def _clearance(self) -> FastClearance:

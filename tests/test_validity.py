@@ -67,6 +67,7 @@ def test_motion_valid_is_continuous(robot, validator) -> None:
 
 
 def test_batch_of_ten_thousand(robot, validator, q_planned) -> None:
+    assert validator.wait_compiled(300.0)
     rng = np.random.default_rng(1)
     qs = rng.uniform(robot.q_lower, robot.q_upper, (10_000, robot.nq))
     qs[:5000] = q_planned + rng.normal(0.0, 0.01, (5000, 9))
@@ -75,12 +76,9 @@ def test_batch_of_ten_thousand(robot, validator, q_planned) -> None:
     pick = rng.choice(10_000, 30, replace=False)
     np.testing.assert_allclose(values[pick], [validator.clearance(q) for q in qs[pick]],
                                atol=validator.certifier.tolerance_m + 1e-9)  # compiled vs the certifier
-    # a small batch is the certifier's own values; both paths are certified lower bounds within the tolerance
-    from hrmopt.validity import SMALL_BATCH
-
-    few = qs[:SMALL_BATCH - 1]
-    np.testing.assert_array_equal(validator.batch(few), validator.certifier.configuration_bounds(few).min(axis=1))
-    assert np.all(values[:SMALL_BATCH - 1] >= validator.batch(few) - validator.certifier.tolerance_m - 1e-9)
+    # small batches take the same C path: the same values, state by state
+    np.testing.assert_array_equal(validator.batch(qs[:1]), values[:1])
+    np.testing.assert_array_equal(validator.batch(qs[17:22]), values[17:22])
 
 
 def test_bad_input_names_the_field(robot, pipe1, validator) -> None:
@@ -207,6 +205,7 @@ def test_batch_is_the_certifiers_value_within_tolerance(robot, pipes, name, d_sa
     """2 000 random states: certified (<= dense sampling, <= Coal) and within tolerance_m of the certifier."""
     pipe = pipes[name]
     validator = StateValidator(robot, pipe, d_safe=d_safe)
+    assert validator.wait_compiled(300.0)  # the C path (until then batch is the certifier)
     q_planned = plan_configuration(robot, pipe, {"s": 0.65}).q
     rng = np.random.default_rng(3)
     qs = np.vstack([rng.uniform(robot.q_lower, robot.q_upper, (1000, robot.nq)),
@@ -226,19 +225,17 @@ def test_batch_is_the_certifiers_value_within_tolerance(robot, pipes, name, d_sa
     assert len(near) >= 50 and np.all(values[near] <= coal + 1e-9)
 
 
-def test_compiled_and_interpreted_batch_agree(robot, pipe1, validator, q_planned) -> None:
-    from hrmopt.fastclearance import BoundFunction
-
+def test_pruned_batch_is_exact_and_the_fallback_is_the_certifier(robot, pipe1, validator, q_planned,
+                                                                 monkeypatch) -> None:
+    """The C's pruning changes no value; before the C is compiled, batch returns the certifier's values."""
     assert validator.wait_compiled(300.0)
     rng = np.random.default_rng(9)
     qs = np.vstack([rng.uniform(robot.q_lower, robot.q_upper, (700, 9)), q_planned + rng.normal(0.0, 0.02, (700, 9))])
-    compiled = validator.batch(qs)
     fast = validator._clearance()
-    fast._bound = [BoundFunction(fn) for fn in fast.compiled.interpreted]  # CasADi's virtual machine
-    try:
-        interpreted = validator.batch(qs)
-    finally:
-        fast._generation = -1  # rebind the compiled functions
-    assert np.all(np.isfinite(compiled))
-    np.testing.assert_allclose(compiled, interpreted, rtol=0.0, atol=1e-12)
+    pruned = validator.batch(qs)
+    assert np.all(np.isfinite(pruned))
+    np.testing.assert_array_equal(pruned, fast.values(qs, prune=False))  # every point on every centerline piece
+    monkeypatch.setattr(type(fast.native), "is_compiled", property(lambda self: False))
+    assert not validator.fast_path_compiled
+    np.testing.assert_array_equal(validator.batch(qs[:50]), validator.certifier.configuration_bounds(qs[:50]).min(axis=1))
     assert fast.links.fine_parts == [26] * 8 and fast.links.fine_sag_m <= validator.certifier.tolerance_m  # 10 * (0.1/26)^2 / 8

@@ -1,0 +1,130 @@
+/* StateValidator.batch in C: the certified clearance of many configurations (hrmopt.fastclearance).
+ *
+ * This file is appended to the C that CasADi generates for the robot's link ends q -> P_1 .. P_(n+1)
+ * (3 x (n+1), column-major); the Python side defines, before it:
+ *   FC_NQ, FC_NL, FC_NPIECE, FC_COARSE       sizes: configuration, links, centerline pieces, coarse parts
+ *   FC_ENDS, FC_SZ_ARG, FC_SZ_RES, FC_SZ_IW, FC_SZ_W   the generated function and its work sizes
+ *   FC_DRIVER                                 the name of the exported entry point
+ *   fc_radius, fc_offset, fc_dsafe, fc_kappa  R, the capsule offset r + tol_mesh, D_safe [m], the curvature
+ *                                             bound of the certificate [1/m]
+ *   fc_length[FC_NL], fc_fine[FC_NL]          link lengths [m] and fine parts per link
+ *   fc_kind[FC_NPIECE], fc_piece[FC_NPIECE][12]  the extended centerline: 0 line (p0, t, lo, hi),
+ *                                             1 arc (C, e1 = -d, e2 = t0, R_b, cos phi, sin phi)
+ *
+ * The values are those of the two stages described in fastclearance.py, with the same formulas.
+ * What C adds is pruning: the largest squared centerline distance over a link's points is
+ * max_k min_i d2_i(p_k), and one piece's d2_i(p) is an upper bound of min_i d2_i(p). A point whose
+ * value on the piece closest to its neighbour is not above the running maximum cannot raise it, so
+ * only points that might are evaluated against every piece. The maximum found is exact (the same
+ * value as evaluating every point against every piece, which prune = 0 does for tests).
+ */
+#include <math.h>
+
+/* Squared distance [m^2] of p to centerline piece i (HUGE_VAL outside an arc's wedge: a neighbouring
+ * line is then never farther). */
+static double fc_piece_d2(int i, const double* p) {
+  const double* c = fc_piece[i];
+  double rx = p[0] - c[0], ry = p[1] - c[1], rz = p[2] - c[2];
+  double r2 = rx * rx + ry * ry + rz * rz;
+  if (fc_kind[i] == 0) {
+    double w = rx * c[3] + ry * c[4] + rz * c[5];
+    double u = w < c[6] ? c[6] : w;
+    u = u > c[7] ? c[7] : u;
+    return r2 - 2.0 * u * w + u * u;
+  }
+  double a2 = rx * c[3] + ry * c[4] + rz * c[5];
+  double a1 = rx * c[6] + ry * c[7] + rz * c[8];
+  if (a1 >= 0.0 && a1 * c[10] - a2 * c[11] <= 0.0) return r2 - 2.0 * c[9] * sqrt(a1 * a1 + a2 * a2) + c[9] * c[9];
+  return HUGE_VAL;
+}
+
+/* Exact squared distance of p to the centerline; *hint: the piece to try first, set to the closest. */
+static double fc_exact_d2(const double* p, int* hint) {
+  int best_i = *hint;
+  double best = fc_piece_d2(best_i, p);
+  for (int i = 0; i < FC_NPIECE; ++i) {
+    if (i == *hint) continue;
+    double v = fc_piece_d2(i, p);
+    if (v < best) { best = v; best_i = i; }
+  }
+  *hint = best_i;
+  return best;
+}
+
+/* Largest of m2 and the squared distances of the interior points a + (k / parts)(b - a), 0 < k < parts. */
+static double fc_link_max_d2(const double* a, const double* b, int parts, double m2, int hint, int prune) {
+  double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+  for (int k = 1; k < parts; ++k) {
+    double f = (double)k / parts;
+    double p[3] = {a[0] + f * ab[0], a[1] + f * ab[1], a[2] + f * ab[2]};
+    if (prune && fc_piece_d2(hint, p) <= m2) continue; /* an upper bound of its d2: it cannot raise m2 */
+    double v = fc_exact_d2(p, &hint);
+    if (v > m2) m2 = v;
+  }
+  return m2;
+}
+
+/* The certified lower bound of a link's clearance from its largest squared distance m2 over points
+ * h apart: kappa h^2 / 8 below the upper bound where the curvature bound holds, else h / 2. */
+static double fc_link_lower(double m2, double h, double* upper, int* lipschitz) {
+  double u = fc_radius - fc_offset - sqrt(m2 > 0.0 ? m2 : 0.0);
+  int usable = u - h / 2.0 >= -fc_offset;
+  *upper = u;
+  *lipschitz = !usable;
+  return usable ? u - fc_kappa * h * h / 8.0 : u - h / 2.0;
+}
+
+static double fc_min(double a, double b) { return a < b ? a : b; }
+
+/* One configuration: its value, and 1 in *redo where a Lipschitz bound may be the minimum. */
+static void fc_state(const double* q, int prune, double* value, unsigned char* redo) {
+  const double* arg[FC_SZ_ARG + 1];
+  double* res[FC_SZ_RES + 1];
+  casadi_int iw[FC_SZ_IW + 1];
+  double w[FC_SZ_W + 1];
+  double ends[3 * (FC_NL + 1)], d2[FC_NL + 1], lower[FC_NL];
+  int hints[FC_NL + 1];
+  arg[0] = q;
+  res[0] = ends;
+  FC_ENDS(arg, res, iw, w, 0);
+  int hint = 0;
+  for (int j = 0; j <= FC_NL; ++j) {
+    d2[j] = fc_exact_d2(ends + 3 * j, &hint);
+    hints[j] = hint;
+  }
+  double m2_joints = d2[1]; /* joint centres P_2 .. P_(n+1): exact there */
+  for (int j = 2; j <= FC_NL; ++j) m2_joints = m2_joints > d2[j] ? m2_joints : d2[j];
+  double joints = fc_radius - fc_dsafe - sqrt(m2_joints > 0.0 ? m2_joints : 0.0);
+  double v_up = joints, upper;
+  int lipschitz;
+  for (int l = 0; l < FC_NL; ++l) { /* the coarse stage */
+    double m2 = d2[l] > d2[l + 1] ? d2[l] : d2[l + 1];
+    m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), FC_COARSE, m2, hints[l], prune);
+    lower[l] = fc_link_lower(m2, fc_length[l] / FC_COARSE, &upper, &lipschitz);
+    v_up = fc_min(v_up, upper);
+  }
+  double tight = joints, loose = HUGE_VAL;
+  for (int l = 0; l < FC_NL; ++l) {
+    if (!(lower[l] < v_up)) { /* not a candidate: its coarse bound is >= v_up >= the exact value */
+      tight = fc_min(tight, lower[l]);
+      continue;
+    }
+    double m2 = d2[l] > d2[l + 1] ? d2[l] : d2[l + 1]; /* the fine stage */
+    m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), fc_fine[l], m2, hints[l], prune);
+    double fine = fc_link_lower(m2, fc_length[l] / fc_fine[l], &upper, &lipschitz);
+    if (lipschitz) loose = fc_min(loose, fine);
+    else tight = fc_min(tight, fine);
+  }
+  *value = fc_min(tight, loose);
+  *redo = loose < tight;
+}
+
+/* Values of n configurations (row-major n x FC_NQ); returns how many need the certifier (redo). */
+long FC_DRIVER(const double* qs, long n, int prune, double* values, unsigned char* redo) {
+  long count = 0;
+  for (long i = 0; i < n; ++i) {
+    fc_state(qs + i * FC_NQ, prune, values + i, redo + i);
+    count += redo[i];
+  }
+  return count;
+}
