@@ -239,3 +239,32 @@ def test_pruned_batch_is_exact_and_the_fallback_is_the_certifier(robot, pipe1, v
     assert not validator.fast_path_compiled
     np.testing.assert_array_equal(validator.batch(qs[:50]), validator.certifier.configuration_bounds(qs[:50]).min(axis=1))
     assert fast.links.fine_parts == [26] * 8 and fast.links.fine_sag_m <= validator.certifier.tolerance_m  # 10 * (0.1/26)^2 / 8
+
+@pytest.mark.parametrize("shape", ["straight", "three bends, 16 joints"])
+def test_batch_on_other_pipes_and_robots(shape) -> None:
+    """The C is generated for any pipe and joint count: certified and within tolerance of the certifier."""
+    from hrmopt.robot import RobotDescription
+
+    if shape == "straight":
+        robot = HRM.default()
+        pipe = Pipe.from_dict({"name": "plain", "radius": 0.09, "segments": [{"straight": 1.2}]})
+    else:
+        robot = HRM(RobotDescription(n_joints=16, link_length_m=0.05, rail_lower_m=-1.6))
+        pipe = Pipe.from_dict({"name": "three-bends", "radius": 0.1, "segments": [
+            {"straight": 0.3}, {"bend": {"angle_deg": 50, "radius": 0.35, "plane_deg": 20}}, {"straight": 0.1},
+            {"bend": {"angle_deg": 40, "radius": 0.5, "plane_deg": 200}}, {"bend": {"angle_deg": 30, "radius": 0.3,
+                                                                                    "plane_deg": 90}},
+            {"straight": 0.6}]})
+    validator = StateValidator(robot, pipe)
+    assert validator.wait_compiled(300.0)
+    rng = np.random.default_rng(5)
+    straight = robot.q_straight(-0.3)
+    qs = np.vstack([rng.uniform(robot.q_lower, robot.q_upper, (300, robot.nq)),
+                    np.clip(straight + rng.normal(0.0, 0.02, (300, robot.nq)), robot.q_lower, robot.q_upper)])
+    values = validator.batch(qs)
+    certifier = validator.certifier.configuration_bounds(qs).min(axis=1)
+    tol = validator.certifier.tolerance_m
+    assert np.all(np.abs(values - certifier) <= tol + 1e-9), np.abs(values - certifier).max()
+    assert np.all(values <= _dense_exact(validator, qs) + 1e-9)
+    np.testing.assert_array_equal(values, validator._clearance().values(qs, prune=False))
+    assert (values > 0.0).sum() > 150  # near the axis: many valid states, not only failures
