@@ -61,8 +61,6 @@ State = np.ndarray | Sequence[float]
 FAST_PARTS_PER_LINK = 4
 #: Parts per link of the fast path's second stage, for the configurations the first leaves undecided.
 FINE_PARTS_PER_LINK = 16
-#: Below this many states :meth:`StateValidator.batch` asks the certifier (cheaper than a compiled chunk).
-SMALL_BATCH = 384  # measured crossover on pipe1: ~400 states
 #: Verdicts of the fast path: outside the limits (or non-finite), invalid, undecided, valid.
 _OUTSIDE, _INVALID, _UNDECIDED, _VALID = -2.0, -1.0, 0.0, 1.0
 
@@ -194,9 +192,9 @@ class StateValidator:
         """Signed clearance of each configuration of an (N, nq) array [m], shape (N,).
 
         The certifier's value (a certified lower bound within ``tolerance_m`` of the exact one),
-        computed by compiled C in two stages (:mod:`hrmopt.fastclearance`); about 1 % of random
-        states go to the certifier itself. Fewer than :data:`SMALL_BATCH` states go to the certifier
-        directly (the compiled stages work on whole chunks: slower for a handful of states).
+        computed in C in two stages (:mod:`hrmopt.fastclearance`, about 2 us per state); about 1 % of
+        random states go to the certifier itself. Until the C is compiled (seconds, once per machine,
+        in the background; :meth:`wait_compiled`) the certifier computes every state.
         """
         qs = self._states(q_batch)
         if not len(qs):
@@ -211,8 +209,9 @@ class StateValidator:
     def clearance(self, q: State) -> float:
         """Signed clearance of one configuration [m]: < 0 means a capsule or a joint centre is too close.
 
-        The certifier itself (:meth:`batch` pads to a chunk of compiled states: slower for one state);
-        the two agree within ``tolerance_m``.
+        The certifier itself, whose sign :meth:`is_valid` reports; :meth:`batch` computes the same
+        value within ``tolerance_m`` 35-45x faster for one state (``batch(q[None])[0]``;
+        ``benchmarks/validity.py``).
         """
         return float(self.certifier.configuration_bounds(self._state(q)[None]).min())
 
