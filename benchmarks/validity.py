@@ -9,8 +9,8 @@ configuration, where states are close to the wall): median time per state of
 * ``valid_batch(Q)`` (verdicts) and ``batch(Q)`` (signed clearances, the C of
   ``hrmopt/fastclearance.c``) for the N states at once;
 
-the share of states the verdict leaves undecided and the share ``batch`` hands to
-the certifier; then the whole-call time of ``batch`` and of the certifier for a few states. Medians over
+the share of states the verdict leaves undecided (for the certifier) and the share
+for which ``batch`` bisects a link through the wall; then the whole-call time of ``batch`` and of the certifier for a few states. Medians over
 ``--repeats`` runs of the wall time and of this process's CPU time (which a
 shared, loaded machine inflates less); compare ratios measured together.
 
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     robot = HRM.default()
     print("median time per state [us], wall / CPU")
     print(f"{'pipe':6} {'is_valid':>13} {'certifier':>15} {'ratio':>6} {'valid_batch':>13} {'batch':>13} "
-          f"{'undecided':>10} {'to cert.':>9} {'valid':>6}")
+          f"{'undecided':>10} {'refined':>9} {'valid':>6}")
     for name in ("pipe1", "pipe2"):
         pipe = Pipe.load(name)
         validator = StateValidator(robot, pipe, d_safe=args.d_safe)
@@ -74,10 +74,10 @@ def main(argv: list[str] | None = None) -> int:
         batch_exact = per_state_us(lambda v=validator, xs=qs: v.batch(xs), len(qs), max(1, args.repeats // 2))
         undecided = float(np.mean(validator.fast_verdicts(qs) == 0.0))
         valid = float(np.mean(validator.valid_batch(qs)))
-        to_certifier = float(np.mean(validator._clearance().needs_certifier(qs)))  # batch's share for the certifier
+        refined = float(np.mean(validator._clearance().refined(qs)))  # batch's share with a bisected link
         cells = [f"{w:6.2f} /{c:6.2f}" for w, c in (single, exact, batch_valid, batch_exact)]
         print(f"{name:6} {cells[0]:>13} {cells[1]:>15} {exact[1] / single[1]:6.0f} {cells[2]:>13} {cells[3]:>13} "
-              f"{undecided:10.3%} {to_certifier:9.2%} {valid:6.1%}   (compiled: {compiled}, waited {wait_s:.1f} s)")
+              f"{undecided:10.3%} {refined:9.2%} {valid:6.1%}   (compiled: {compiled}, waited {wait_s:.1f} s)")
         crossover(validator, qs, args.repeats)
     return 0
 

@@ -3,10 +3,12 @@
  * This file is appended to the C that CasADi generates for the robot's link ends q -> P_1 .. P_(n+1)
  * (3 x (n+1), column-major); the Python side defines, before it:
  *   FC_NQ, FC_NL, FC_NPIECE, FC_COARSE       sizes: configuration, links, centerline pieces, coarse parts
+ *   FC_MAX_DEPTH                              bisections of a link, at most (the certifier's max_depth)
  *   FC_ENDS, FC_SZ_ARG, FC_SZ_RES, FC_SZ_IW, FC_SZ_W   the generated function and its work sizes
  *   FC_DRIVER                                 the name of the exported entry point
  *   fc_radius, fc_offset, fc_dsafe, fc_kappa  R, the capsule offset r + tol_mesh, D_safe [m], the curvature
  *                                             bound of the certificate [1/m]
+ *   fc_tolerance                              the certifier's tolerance_m [m]
  *   fc_length[FC_NL], fc_fine[FC_NL]          link lengths [m] and fine parts per link
  *   fc_kind[FC_NPIECE], fc_piece[FC_NPIECE][12]  the extended centerline: 0 line (p0, t, lo, hi),
  *                                             1 arc (C, e1 = -d, e2 = t0, R_b, cos phi, sin phi)
@@ -76,13 +78,69 @@ static double fc_link_lower(double m2, double h, double* upper, int* lipschitz) 
 
 static double fc_min(double a, double b) { return a < b ? a : b; }
 
-/* One configuration: its value, and 1 in *redo where a Lipschitz bound may be the minimum. */
-static void fc_state(const double* q, int prune, double* value, unsigned char* redo) {
+/* The certifier's bound of a piece h long with clearances a, b at its ends (certificate._best_bound):
+ * the 1-Lipschitz bound, or the curvature bound (g'' >= -kappa h^2) where it holds and is tighter. */
+static double fc_piece_bound(double a, double b, double h) {
+  double ends = a < b ? a : b;
+  double lip = ends, u = (a - b + h) / (2.0 * h);
+  if (h > 0.0 && u > 0.0 && u < 1.0) lip = a - h * u;
+  double c = fc_kappa * h * h / 2.0, chord = ends;
+  if (c > 0.0) {
+    double v = (a - b + c) / (2.0 * c);
+    if (v > 0.0 && v < 1.0) chord = a - c * v * v;
+  }
+  return (ends - h / 2.0 >= -fc_offset && chord > lip) ? chord : lip;
+}
+
+/* Clearance R - offset - d of the point a + t (b - a) of a link axis. */
+static double fc_axis_value(const double* a, const double* b, double t, int* hint) {
+  double p[3] = {a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])};
+  double d2 = fc_exact_d2(p, hint);
+  return fc_radius - fc_offset - sqrt(d2 > 0.0 ? d2 : 0.0);
+}
+
+typedef struct { double t0, t1, g0, g1; int depth; } fc_piece_t;
+
+/* The certifier's branch and bound on one link (Certifier.element_bounds): split in 8, then in 4,
+ * every piece whose bound is below *best - tolerance / 2, at most FC_MAX_DEPTH times; *best, the
+ * smallest evaluated clearance of the configuration, falls with every new point. The link's
+ * certified lower bound: the smallest bound of the pieces kept. */
+static double fc_refine_link(const double* a, const double* b, double length, double g0, double g1,
+                             double* best, int hint) {
+  fc_piece_t stack[8 + 3 * FC_MAX_DEPTH];
+  int top = 0;
+  double lower = HUGE_VAL, g[9];
+  g[0] = g0;
+  g[8] = g1;
+  for (int k = 1; k < 8; ++k) {
+    g[k] = fc_axis_value(a, b, k / 8.0, &hint);
+    if (g[k] < *best) *best = g[k];
+  }
+  for (int k = 7; k >= 0; --k) stack[top++] = (fc_piece_t){k / 8.0, (k + 1) / 8.0, g[k], g[k + 1], 1};
+  while (top > 0) {
+    fc_piece_t s = stack[--top];
+    double bound = fc_piece_bound(s.g0, s.g1, length * (s.t1 - s.t0));
+    if (!(bound < *best - 0.5 * fc_tolerance) || s.depth == FC_MAX_DEPTH) {
+      if (bound < lower) lower = bound;
+      continue;
+    }
+    double h[5] = {s.g0, 0.0, 0.0, 0.0, s.g1}, dt = (s.t1 - s.t0) / 4.0;
+    for (int k = 1; k < 4; ++k) {
+      h[k] = fc_axis_value(a, b, s.t0 + k * dt, &hint);
+      if (h[k] < *best) *best = h[k];
+    }
+    for (int k = 3; k >= 0; --k) stack[top++] = (fc_piece_t){s.t0 + k * dt, s.t0 + (k + 1) * dt, h[k], h[k + 1], s.depth + 1};
+  }
+  return lower;
+}
+
+/* One configuration: its value; *refined = 1 where a link had to be bisected. */
+static void fc_state(const double* q, int prune, double* value, unsigned char* refined) {
   const double* arg[FC_SZ_ARG + 1];
   double* res[FC_SZ_RES + 1];
   casadi_int iw[FC_SZ_IW + 1];
   double w[FC_SZ_W + 1];
-  double ends[3 * (FC_NL + 1)], d2[FC_NL + 1], lower[FC_NL];
+  double ends[3 * (FC_NL + 1)], d2[FC_NL + 1], lower[FC_NL], loose[FC_NL];
   int hints[FC_NL + 1];
   arg[0] = q;
   res[0] = ends;
@@ -103,8 +161,10 @@ static void fc_state(const double* q, int prune, double* value, unsigned char* r
     lower[l] = fc_link_lower(m2, fc_length[l] / FC_COARSE, &upper, &lipschitz);
     v_up = fc_min(v_up, upper);
   }
-  double tight = joints, loose = HUGE_VAL;
+  double tight = joints, best = v_up; /* best: the smallest clearance of an evaluated point */
+  int n_loose = 0;
   for (int l = 0; l < FC_NL; ++l) {
+    loose[l] = HUGE_VAL;
     if (!(lower[l] < v_up)) { /* not a candidate: its coarse bound is >= v_up >= the exact value */
       tight = fc_min(tight, lower[l]);
       continue;
@@ -112,19 +172,36 @@ static void fc_state(const double* q, int prune, double* value, unsigned char* r
     double m2 = d2[l] > d2[l + 1] ? d2[l] : d2[l + 1]; /* the fine stage */
     m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), fc_fine[l], m2, hints[l], prune);
     double fine = fc_link_lower(m2, fc_length[l] / fc_fine[l], &upper, &lipschitz);
-    if (lipschitz) loose = fc_min(loose, fine);
-    else tight = fc_min(tight, fine);
+    best = fc_min(best, upper);
+    if (lipschitz) {
+      loose[l] = fine;
+      ++n_loose;
+    } else {
+      tight = fc_min(tight, fine);
+    }
   }
-  *value = fc_min(tight, loose);
-  *redo = loose < tight;
+  *value = tight;
+  *refined = 0;
+  for (int l = 0; n_loose > 0 && l < FC_NL; ++l) { /* links through the wall: h / 2 is not within tolerance */
+    if (!(loose[l] < *value)) continue; /* not the minimum */
+    if (!(loose[l] < best - 0.5 * fc_tolerance)) { /* within tolerance already */
+      *value = loose[l];
+      continue;
+    }
+    const double *a = ends + 3 * l, *b = ends + 3 * (l + 1);
+    double ga = fc_radius - fc_offset - sqrt(d2[l] > 0.0 ? d2[l] : 0.0);
+    double gb = fc_radius - fc_offset - sqrt(d2[l + 1] > 0.0 ? d2[l + 1] : 0.0);
+    *value = fc_min(*value, fc_refine_link(a, b, fc_length[l], ga, gb, &best, hints[l]));
+    *refined = 1;
+  }
 }
 
-/* Values of n configurations (row-major n x FC_NQ); returns how many need the certifier (redo). */
-long FC_DRIVER(const double* qs, long n, int prune, double* values, unsigned char* redo) {
+/* Values of n configurations (row-major n x FC_NQ); returns how many needed a bisection (refined). */
+long FC_DRIVER(const double* qs, long n, int prune, double* values, unsigned char* refined) {
   long count = 0;
   for (long i = 0; i < n; ++i) {
-    fc_state(qs + i * FC_NQ, prune, values + i, redo + i);
-    count += redo[i];
+    fc_state(qs + i * FC_NQ, prune, values + i, refined + i);
+    count += refined[i];
   }
   return count;
 }

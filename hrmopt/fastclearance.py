@@ -20,9 +20,12 @@ and called once for the whole batch):
 
 Result: the minimum of the fine ``L_l`` of the candidates, the coarse ``L_l`` of the others
 (>= ``v_up``, which is >= the exact value) and the joint margin: a lower bound within the fine
-sag of the exact value. Where a candidate's fine bound had to use the Lipschitz bound and may be
-the minimum (links poking through the wall; about 1 % of random states with ``D_safe`` = 0.03 m,
-where a joint centre's margin is usually lower), the certifier computes the state instead.
+sag of the exact value. Where a candidate's fine bound had to use the Lipschitz bound (a link
+through the wall: ``h / 2`` is not within tolerance) and may be the minimum, that link gets the
+certifier's branch and bound (:meth:`~hrmopt.certificate.Certifier.element_bounds`): split in
+8, then in 4, every piece whose bound is below the smallest evaluated clearance minus
+``tolerance_m / 2``, at most ``max_depth`` times. About 1 % of random states need it with
+``D_safe`` = 0.03 m (where a joint centre's margin is usually lower), half with ``D_safe`` = 0.
 
 Pruning. A link's largest squared centerline distance is ``max_k min_i d2_i(p_k)`` over its
 points ``p_k`` and the centerline pieces ``i``, and any one piece's ``d2_i(p)`` is an upper bound
@@ -30,7 +33,7 @@ of ``min_i d2_i(p)``. So a point is first evaluated on the piece closest to its 
 if that value is above the running maximum can it raise the maximum, and only then is it
 evaluated on every piece. The maximum is exact (``values(..., prune=False)`` evaluates every
 point on every piece and gives the same numbers). Until the C is compiled (seconds, once per
-machine and pipe; cached), the certifier computes the values.
+machine and pipe; cached), the certifier computes the values; after that it is never called.
 """
 
 from __future__ import annotations
@@ -277,10 +280,11 @@ class FastClearance:
                 centre, e1, e2, rb, (cmax, smax) = data
                 rows.append([*centre, *e1, *e2, rb, cmax, smax])
         sizes = {"FC_NQ": ends.nnz_in(0), "FC_NL": len(self.links.lengths_m), "FC_NPIECE": len(pieces),
-                 "FC_COARSE": COARSE_PARTS, "FC_ENDS": ends.name(), "FC_DRIVER": driver, "FC_SZ_ARG": ends.sz_arg(),
+                 "FC_COARSE": COARSE_PARTS, "FC_MAX_DEPTH": self.certifier.max_depth, "FC_ENDS": ends.name(), "FC_DRIVER": driver, "FC_SZ_ARG": ends.sz_arg(),
                  "FC_SZ_RES": ends.sz_res(), "FC_SZ_IW": ends.sz_iw(), "FC_SZ_W": ends.sz_w()}
         scalars = {"fc_radius": self.certifier.pipe.radius_m, "fc_offset": self.links.offset_m,
-                   "fc_dsafe": self.d_safe, "fc_kappa": self.certifier.kappa_per_m}
+                   "fc_dsafe": self.d_safe, "fc_kappa": self.certifier.kappa_per_m,
+                   "fc_tolerance": self.certifier.tolerance_m}
         lines = [f"#define {key} {value}" for key, value in sizes.items()]
         lines += [f"static const double {key} = {_c_double(value)};" for key, value in scalars.items()]
         lines.append(f"static const double fc_length[FC_NL] = {{{', '.join(map(_c_double, self.links.lengths_m))}}};")
@@ -295,27 +299,23 @@ class FastClearance:
         """True once the C is loaded (before that :meth:`values` asks the certifier)."""
         return self.native.is_compiled
 
-    def needs_certifier(self, qs: np.ndarray) -> np.ndarray:
-        """Which configurations of a finite (N, nq) array :meth:`values` hands to the certifier (all until compiled)."""
+    def refined(self, qs: np.ndarray) -> np.ndarray:
+        """Which configurations of a finite (N, nq) array needed the branch and bound (module docstring)."""
         qs = np.ascontiguousarray(qs, dtype=float)
         if not self.native.is_compiled:
-            return np.ones(len(qs), dtype=bool)
+            return np.zeros(len(qs), dtype=bool)
         return self.native.function(qs, True)[1].astype(bool)
 
     def values(self, qs: np.ndarray, prune: bool = True) -> np.ndarray:
         """Certified signed clearance of each configuration of a finite (N, nq) array [m], shape (N,).
 
         ``prune=False`` evaluates every point against every centerline piece (the same values;
-        for tests).
+        for tests). Until the C is loaded, the certifier computes the values.
         """
         qs = np.ascontiguousarray(qs, dtype=float)
         if not self.native.is_compiled:
             return self.certifier.configuration_bounds(qs).min(axis=1)
-        out, redo = self.native.function(qs, prune)
-        rows = np.flatnonzero(redo)  # a Lipschitz bound may be the minimum: h / 2 is not within tolerance
-        if len(rows):
-            out[rows] = self.certifier.configuration_bounds(qs[rows]).min(axis=1)
-        return out
+        return self.native.function(qs, prune)[0]
 
 
 def _c_double(value: float) -> str:
@@ -327,7 +327,7 @@ def _c_double(value: float) -> str:
 
 
 class _Driver:
-    """The loaded ``FC_DRIVER`` of ``fastclearance.c``: ``(qs, prune) -> (values, redo flags)``."""
+    """The loaded ``FC_DRIVER`` of ``fastclearance.c``: ``(qs, prune) -> (values, refined flags)``."""
 
     def __init__(self, library: Path, name: str) -> None:
         try:
@@ -339,9 +339,9 @@ class _Driver:
         self._fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
 
     def __call__(self, qs: np.ndarray, prune: bool) -> tuple[np.ndarray, np.ndarray]:
-        values, redo = np.empty(len(qs)), np.zeros(len(qs), dtype=np.uint8)
-        self._fn(qs.ctypes.data, len(qs), int(prune), values.ctypes.data, redo.ctypes.data)
-        return values, redo
+        values, refined = np.empty(len(qs)), np.zeros(len(qs), dtype=np.uint8)
+        self._fn(qs.ctypes.data, len(qs), int(prune), values.ctypes.data, refined.ctypes.data)
+        return values, refined
 
 
 def run_chunked(bound: BoundFunction, qs: np.ndarray, width: int) -> np.ndarray:
