@@ -85,8 +85,9 @@ class _Build:
     (this process's worker, or another process's, is compiling) or ``"failed"``.
     """
 
-    def __init__(self, name: str, library: Path, source: bytes, suffix: str) -> None:
-        self.name, self.library = name, library
+    def __init__(self, name: str, library: Path, source: bytes, suffix: str,
+                 fallback: str = "the interpreted function") -> None:
+        self.name, self.library, self.fallback = name, library, fallback
         self.compile_time_s = 0.0  #: Wall time of this process's compile [s] (0 if it did not compile).
         self._process: subprocess.Popen[bytes] | None = None
         self._state = "ready" if worker.library_is_valid(library) else "pending"
@@ -188,7 +189,7 @@ class _Build:
         return self._state
 
     def _fail(self, reason: str) -> None:
-        log.warning("compiling %s failed (%s); keeping the interpreted function", self.name, reason)
+        log.warning("compiling %s failed (%s); keeping %s", self.name, reason, self.fallback)
         self._state = "failed"
 
 
@@ -200,13 +201,14 @@ def _compiler() -> str:
     return os.environ.get("CC", "gcc")
 
 
-def _build_for(name: str, source: bytes, suffix: str) -> _Build:
-    """This process's build of the library for ``source`` (started on first request)."""
+def _build_for(name: str, source: bytes, suffix: str, fallback: str = "the interpreted function") -> _Build:
+    """This process's build of the library for ``source`` (started on first request); ``fallback``
+    names what answers if it fails (for the warning)."""
     lib = _library(name, source)
     with _BUILDS_LOCK:
         build = _BUILDS.get(lib)
         if build is None or (build.status() == "ready" and not worker.library_is_valid(lib)):
-            build = _BUILDS[lib] = _Build(name, lib, source, suffix)
+            build = _BUILDS[lib] = _Build(name, lib, source, suffix, fallback)
         return build
 
 
@@ -231,16 +233,19 @@ class CompiledLater:
             callable built from the library, e.g. a ``ctypes`` entry point).
         probe: Check the loaded function against ``interpreted`` on a fixed input (functions, not solvers).
         name: Name of the library (default: ``interpreted``'s).
+        fallback: What answers while (or if) the library is not loaded, for warnings.
     """
 
     def __init__(self, interpreted: ca.Function, source: bytes, suffix: str,
-                 load: Callable[[Path], Any], probe: bool = True, name: str | None = None) -> None:
+                 load: Callable[[Path], Any], probe: bool = True, name: str | None = None,
+                 fallback: str = "the interpreted function") -> None:
         self.interpreted = interpreted
         self._load, self._probe = load, probe
         self._compiled: Any = None
         self._unusable = False
         self._lock = threading.Lock()
-        self.build = _build_for(name or interpreted.name(), source, suffix)
+        self.fallback = fallback
+        self.build = _build_for(name or interpreted.name(), source, suffix, fallback)
         self.library = self.build.library
 
     @property
@@ -269,7 +274,7 @@ class CompiledLater:
             if self._probe and not _probe_matches(fn, self.interpreted):
                 raise RuntimeError("its outputs differ from the interpreted function's")
         except RuntimeError as exc:
-            log.warning("not using %s (%s); keeping the interpreted function", self.library, exc)
+            log.warning("not using %s (%s); keeping %s", self.library, exc, self.fallback)
             return None
         log.debug("loaded %s", self.library)
         return fn

@@ -197,9 +197,10 @@ static void fc_state(const double* q, int prune, double* value, unsigned char* r
 }
 
 /* Values of n configurations (row-major n x FC_NQ); returns how many needed a bisection (refined). */
-long FC_DRIVER(const double* qs, long n, int prune, double* values, unsigned char* refined) {
-  long count = 0;
-  for (long i = 0; i < n; ++i) {
+CASADI_SYMBOL_EXPORT long long FC_DRIVER(const double* qs, long long n, int prune, double* values,
+                                         unsigned char* refined) {
+  long long count = 0;
+  for (long long i = 0; i < n; ++i) {
     fc_state(qs + i * FC_NQ, prune, values + i, refined + i);
     count += refined[i];
   }

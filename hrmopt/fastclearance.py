@@ -39,9 +39,7 @@ machine and pipe; cached), the certifier computes the values; after that it is n
 from __future__ import annotations
 
 import ctypes
-import logging
 import math
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -49,13 +47,12 @@ import casadi as ca
 import numpy as np
 
 from .certificate import Certifier
-from .codegen import CompiledLater, compiled_function
+from .codegen import CompiledLater
+from .errors import InputError
 from .kinematics import CasadiKinematics
 from .centerline import Bend
 from .pipe import Pipe
 from .robot import HRM
-
-log = logging.getLogger(__name__)
 
 #: The C of :class:`FastClearance` (appended to CasADi's code for the link ends).
 DRIVER_SOURCE = Path(__file__).with_name("fastclearance.c")
@@ -63,8 +60,6 @@ DRIVER_SOURCE = Path(__file__).with_name("fastclearance.c")
 COARSE_PARTS = 4
 #: Margin kept for the rounding of two evaluations of the same value [m].
 ROUNDING_M = 1e-9
-#: Configurations per call of the compiled first stage.
-BATCH_CHUNK = 1024
 
 
 def smaller(a: ca.SX, b: ca.SX | float) -> ca.SX:
@@ -75,11 +70,6 @@ def smaller(a: ca.SX, b: ca.SX | float) -> ca.SX:
 def larger(a: ca.SX, b: ca.SX | float) -> ca.SX:
     """Elementwise maximum as a select."""
     return ca.if_else(a > b, a, b)
-
-
-def smallest(row: ca.SX) -> ca.SX:
-    """Smallest entry of a column or row vector (a balanced tree of selects)."""
-    return _tree(row, smaller)
 
 
 def largest(row: ca.SX) -> ca.SX:
@@ -164,46 +154,6 @@ def symbolic_link_ends(robot: HRM, q: ca.SX) -> ca.SX:
                       p_tip + ca.mtimes(R_tip, ca.DM(tip.placement.translation)))
 
 
-def chunked(fn: ca.Function, nq: int, size: int, name: str) -> ca.Function:
-    """``fn`` mapped over ``size`` configurations: one flat row-major (size, nq) input, a row-major output."""
-    flat = ca.MX.sym("Q", nq * size)
-    mapped = fn.map(size)(ca.reshape(flat, nq, size))
-    return ca.Function(name, [flat], [ca.reshape(mapped, -1, 1)])
-
-
-class BackgroundCompiled:
-    """CasADi functions handed out interpreted until a daemon thread has compiled them all to C."""
-
-    def __init__(self, functions: tuple[ca.Function, ...], name: str) -> None:
-        self.interpreted = functions
-        self._functions = functions
-        self.generation = 0
-        self._done = threading.Event()
-        self._lock = threading.Lock()
-        threading.Thread(target=self._compile, name=f"hrmopt-compile-{name}", daemon=True).start()
-
-    def _compile(self) -> None:
-        try:
-            compiled = tuple(compiled_function(fn) for fn in self.interpreted)
-            if all(fn.class_name() == "External" for fn in compiled):
-                with self._lock:
-                    self._functions, self.generation = compiled, 1
-        except Exception as exc:  # noqa: BLE001 - the interpreted functions stay in use
-            log.warning("compiling %s failed (%s); staying interpreted", self.interpreted[0].name(), exc)
-        finally:
-            self._done.set()
-
-    def current(self) -> tuple[int, tuple[ca.Function, ...]]:
-        """(generation: 0 interpreted, 1 compiled; the functions)."""
-        with self._lock:
-            return self.generation, self._functions
-
-    def wait(self, timeout_s: float | None) -> bool:
-        """Block until the compile finished (at most ``timeout_s``); True if compiled."""
-        self._done.wait(timeout_s)
-        return self.generation > 0
-
-
 class LinkBounds:
     """Per-link certified clearance bounds as CasADi expressions of ``q`` (the certifier's formulas).
 
@@ -264,7 +214,8 @@ class FastClearance:
         q = ca.SX.sym("q", robot.nq)
         ends = ca.Function(f"{name}_ends", [q], [symbolic_link_ends(robot, q)], {"cse": True})
         self.native = CompiledLater(ends, self._source(ends, f"{name}_batch").encode(), ".c",
-                                    lambda lib: _Driver(lib, f"{name}_batch"), probe=False, name=f"{name}_batch")
+                                    lambda lib: _Driver(lib, f"{name}_batch"), probe=False, name=f"{name}_batch",
+                                    fallback="the certifier for StateValidator.batch")
 
     def _source(self, ends: ca.Function, driver: str) -> str:
         """CasADi's C for ``ends``, the constants of this robot and pipe, and ``fastclearance.c``."""
@@ -299,9 +250,17 @@ class FastClearance:
         """True once the C is loaded (before that :meth:`values` asks the certifier)."""
         return self.native.is_compiled
 
+    def _rows(self, qs: np.ndarray) -> np.ndarray:
+        """``qs`` as a C-contiguous float (N, nq) array (the C reads N * nq numbers)."""
+        arr = np.ascontiguousarray(qs, dtype=float)
+        nq = self.certifier.robot.nq
+        if arr.ndim != 2 or arr.shape[1] != nq:
+            raise InputError("Q", np.shape(qs), f"shape (N, {nq})")
+        return arr
+
     def refined(self, qs: np.ndarray) -> np.ndarray:
         """Which configurations of a finite (N, nq) array needed the branch and bound (module docstring)."""
-        qs = np.ascontiguousarray(qs, dtype=float)
+        qs = self._rows(qs)
         if not self.native.is_compiled:
             return np.zeros(len(qs), dtype=bool)
         return self.native.function(qs, True)[1].astype(bool)
@@ -312,7 +271,7 @@ class FastClearance:
         ``prune=False`` evaluates every point against every centerline piece (the same values;
         for tests). Until the C is loaded, the certifier computes the values.
         """
-        qs = np.ascontiguousarray(qs, dtype=float)
+        qs = self._rows(qs)
         if not self.native.is_compiled:
             return self.certifier.configuration_bounds(qs).min(axis=1)
         return self.native.function(qs, prune)[0]
@@ -335,8 +294,8 @@ class _Driver:
             self._fn = getattr(self._lib, name)
         except (OSError, AttributeError) as exc:  # CompiledLater then keeps the fallback
             raise RuntimeError(f"cannot load {name} from {library}: {exc}") from exc
-        self._fn.restype = ctypes.c_long
-        self._fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+        self._fn.restype = ctypes.c_longlong
+        self._fn.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
 
     def __call__(self, qs: np.ndarray, prune: bool) -> tuple[np.ndarray, np.ndarray]:
         values, refined = np.empty(len(qs)), np.zeros(len(qs), dtype=np.uint8)
@@ -344,33 +303,3 @@ class _Driver:
         return values, refined
 
 
-def run_chunked(bound: BoundFunction, qs: np.ndarray, width: int) -> np.ndarray:
-    """A chunk function over all rows of ``qs`` (C-contiguous), row-major (len(qs), width) result."""
-    size = len(bound.res) // width
-    n = len(qs)
-    out = np.empty((n, width))
-    full = n - n % size
-    for i in range(0, full, size):  # the buffers point into the caller's arrays: no copies
-        bound.buffer.set_arg(0, qs[i:i + size].data)
-        bound.buffer.set_res(0, out[i:i + size].data)
-        bound.trigger()
-    bound.buffer.set_arg(0, bound.arg.data)
-    bound.buffer.set_res(0, bound.res.data)
-    if full < n:
-        bound.arg.reshape(size, -1)[:n - full] = qs[full:]
-        bound.trigger()
-        out[full:] = bound.res.reshape(size, width)[:n - full]
-    return out
-
-
-class BoundFunction:
-    """A CasADi function with a low-overhead call buffer bound to fixed input and output arrays."""
-
-    def __init__(self, fn: ca.Function) -> None:
-        self.arg = np.zeros(fn.nnz_in(0))
-        self.res = np.zeros(fn.nnz_out(0))
-        self.buffer: Any
-        self.buffer, self.trigger = fn.buffer()
-        self.buffer.set_arg(0, self.arg.data)
-        self.buffer.set_res(0, self.res.data)
-        self.function = fn  # keeps the function alive as long as its buffer

@@ -15,7 +15,7 @@ geometry of the clearance certificate (:mod:`hrmopt.certificate`):
 Fast path. The certifier is numpy and costs a fraction of a millisecond per call,
 too slow for a planner's per-state callback. :meth:`StateValidator.is_valid` and
 :meth:`StateValidator.valid_batch` first evaluate a CasADi function of ``q``
-compiled to C (:mod:`hrmopt.codegen`, cached on disk; compiled by a background
+compiled to C (:mod:`hrmopt.fastverdict`; cached on disk, compiled by a background
 thread and interpreted until then): forward kinematics, then the centerline
 distance of the link ends, of ``FAST_PARTS_PER_LINK - 1`` interior points per
 link and of the joint centres, with the certifier's formulas. Its verdict is
@@ -33,6 +33,10 @@ link and of the joint centres, with the certifier's formulas. Its verdict is
 
 So the answers are the certifier's, at a few microseconds per state.
 
+Values. :meth:`StateValidator.batch` computes the certifier's value (within
+``tolerance_m``) in hand-written C (:mod:`hrmopt.fastclearance`, about 2 us per state);
+until that C is compiled, the certifier computes them.
+
 Example (OMPL): see ``examples/ompl_state_validator.py``.
 """
 
@@ -42,36 +46,27 @@ import functools
 import math
 from collections.abc import Sequence
 
-import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
 from .certificate import TOLERANCE_M, Certifier, ClearanceCertificate
 from .errors import InputError
-from .fastclearance import (BATCH_CHUNK, ROUNDING_M, BackgroundCompiled, BoundFunction, FastClearance, chunked,
-                            centerline_squared_distances_sx, larger, largest, run_chunked, smaller,
-                            symbolic_link_ends)
+from .fastclearance import FastClearance
+from .fastverdict import INVALID, UNDECIDED, VALID, BoundFunction, FastVerdict, run_chunked, verdict_functions
 from .pipe import Pipe
 from .robot import HRM
 
 #: One configuration: an array or a sequence of nq numbers ``[rail_m, angles_rad...]``.
 State = np.ndarray | Sequence[float]
 
-#: Parts each link axis is split into by the fast path (more parts: fewer states left to the certifier, slower C).
-FAST_PARTS_PER_LINK = 4
-#: Parts per link of the fast path's second stage, for the configurations the first leaves undecided.
-FINE_PARTS_PER_LINK = 16
-#: Verdicts of the fast path: outside the limits (or non-finite), invalid, undecided, valid.
-_OUTSIDE, _INVALID, _UNDECIDED, _VALID = -2.0, -1.0, 0.0, 1.0
-
-
 class StateValidator:
     """Validity of configurations and straight motions of ``robot`` in ``pipe``.
 
     :meth:`is_valid` and :meth:`valid_batch` take the fast path (module docstring): a
     few microseconds per configuration once its C code is compiled, the same verdict as
-    the certifier. The other calls use the certifier directly. Not thread-safe (one
-    validator per thread).
+    the certifier. :meth:`batch` computes the certifier's values in C (about 2 us per
+    state once compiled). The other calls use the certifier directly. Not thread-safe
+    (one validator per thread).
 
     Args:
         robot: The HRM.
@@ -85,7 +80,7 @@ class StateValidator:
             raise InputError("d_safe", d_safe, f"a distance in [0, {pipe.radius_m}) m (the pipe radius)")
         self.robot, self.pipe, self.d_safe = robot, pipe, float(d_safe)
         self.certifier = Certifier(robot, pipe, tolerance_m, joint_margin_m=self.d_safe)
-        self._fast: _FastFunctions | None = None
+        self._fast: FastVerdict | None = None
         self._values: FastClearance | None = None
         self._generation = -1
         self._bound: tuple[BoundFunction, BoundFunction, BoundFunction] | None = None
@@ -117,14 +112,14 @@ class StateValidator:
         there), so a state is accepted only if every element clears the wall by more than that plus
         :data:`ROUNDING_M`; between two evaluated points ``h`` apart on a link axis the clearance
         may also sag by ``kappa h^2 / 8`` (the curvature bound of :mod:`hrmopt.certificate`), with
-        ``h`` the link length over :data:`FINE_PARTS_PER_LINK` in the second stage.
+        ``h`` the link length over :data:`hrmopt.fastverdict.FINE_PARTS_PER_LINK` in the second stage.
         """
         fast = self._functions()
         return fast.accept_m + fast.fine_sag_m, fast.accept_m
 
-    def _functions(self) -> _FastFunctions:
+    def _functions(self) -> FastVerdict:
         if self._fast is None:
-            self._fast = _fast_functions(self.robot, self.pipe, self.d_safe, self.certifier.tolerance_m)
+            self._fast = verdict_functions(self.robot, self.pipe, self.d_safe, self.certifier.tolerance_m)
         return self._fast
 
     def _bind(self) -> tuple[BoundFunction, BoundFunction, BoundFunction]:
@@ -137,14 +132,18 @@ class StateValidator:
 
     @property
     def fast_path_compiled(self) -> bool:
-        """True once the fast path and :meth:`batch` run compiled C (before that: interpreted CasADi functions)."""
+        """True once the fast path and :meth:`batch` run compiled C.
+
+        Before that the fast path runs interpreted CasADi functions and :meth:`batch` asks the certifier.
+        """
         return self._functions().current()[0] > 0 and self._clearance().is_compiled
 
     def wait_compiled(self, timeout_s: float | None = None) -> bool:
         """Wait (at most ``timeout_s``) for the fast path's C code; True if it is compiled.
 
         Compiling takes seconds once per machine (the libraries are cached, :mod:`hrmopt.codegen`);
-        until then the fast path is interpreted, with the same verdicts, more slowly.
+        until then the fast path is interpreted, with the same verdicts, more slowly, and
+        :meth:`batch` is the certifier's (the same values within ``tolerance_m``, 5-10x slower).
         """
         fast = self._functions().wait(timeout_s)
         return self._clearance().native.wait(timeout_s) and fast
@@ -163,13 +162,13 @@ class StateValidator:
         coarse = bound[0]
         try:
             if len(q) != self.robot.nq:
-                return _UNDECIDED
+                return UNDECIDED
             coarse.arg[:] = q
         except (TypeError, ValueError):
-            return _UNDECIDED
+            return UNDECIDED
         coarse.trigger()
         verdict = coarse.res[0]
-        if verdict == _UNDECIDED:
+        if verdict == UNDECIDED:
             fine = bound[2]
             fine.arg[:] = coarse.arg
             fine.trigger()
@@ -181,7 +180,7 @@ class StateValidator:
         qs = np.ascontiguousarray(self._states(q_batch))
         _, chunk, fine = self._bind()
         out = run_chunked(chunk, qs, 1)[:, 0]
-        for k in np.flatnonzero(out == _UNDECIDED):  # the second stage, one by one (a fraction of a percent)
+        for k in np.flatnonzero(out == UNDECIDED):  # the second stage, one by one (a fraction of a percent)
             fine.arg[:] = qs[k]
             fine.trigger()
             out[k] = fine.res[0]
@@ -222,9 +221,9 @@ class StateValidator:
     def is_valid(self, q: State) -> bool:
         """True if ``q`` is inside the limits and its clearance is >= 0 (fast path, certifier if undecided)."""
         verdict = self.fast_verdict(q)
-        if verdict == _VALID:
+        if verdict == VALID:
             return True
-        if verdict == _INVALID:
+        if verdict == INVALID:
             return False
         q = self._state(q)  # raises on malformed input
         return self.robot.within_limits(q) and self.clearance(q) >= 0.0
@@ -233,8 +232,8 @@ class StateValidator:
         """:meth:`is_valid` of each configuration of an (N, nq) array, shape (N,) bool."""
         qs = self._states(q_batch)
         verdicts = self.fast_verdicts(qs)
-        valid = verdicts == _VALID
-        undecided = np.flatnonzero(verdicts == _UNDECIDED)
+        valid = verdicts == VALID
+        undecided = np.flatnonzero(verdicts == UNDECIDED)
         if len(undecided):
             valid[undecided] = self.certifier.configuration_bounds(qs[undecided]).min(axis=1) >= 0.0  # as is_valid
         return valid
@@ -254,84 +253,6 @@ class StateValidator:
         if not (self.robot.within_limits(qa) and self.robot.within_limits(qb)):
             return False
         return self.certifier.certify(np.array([qa, qb])).min_clearance_m >= 0.0
-
-
-# --------------------------------------------------------------------------- fast path
-def _all(conditions: list[ca.SX]) -> ca.SX:
-    return functools.reduce(ca.logic_and, conditions)
-
-
-class _FastFunctions:
-    """The fast path of one (robot, pipe, d_safe, tolerance): CasADi functions, compiled in the background.
-
-    ``coarse(q)`` is the verdict built symbolically from forward kinematics and the centerline
-    distances of the link ends, of ``parts - 1`` interior points per link and of the joint
-    centres; ``chunk`` maps it over :data:`BATCH_CHUNK` configurations (one flat input, a
-    row-major ``(BATCH_CHUNK, nq)`` array); ``fine(q)`` is the same
-    verdict with ``fine_parts`` parts per link, for the configurations ``coarse`` leaves
-    undecided. A daemon thread compiles the three to C (:func:`hrmopt.codegen.compiled_function`,
-    cached on disk); :meth:`current` hands out the interpreted functions until then.
-    """
-
-    def __init__(self, robot: HRM, pipe: Pipe, d_safe: float, tolerance_m: float,
-                 parts: int = FAST_PARTS_PER_LINK, fine_parts: int = FINE_PARTS_PER_LINK) -> None:
-        self.robot, self.pipe, self.d_safe = robot, pipe, d_safe
-        self.kappa_per_m = Certifier(robot, pipe, tolerance_m).kappa_per_m
-        ends0 = robot.link_ends_batch(robot.q_straight()[None])[0]
-        self.length_m = float(np.linalg.norm(np.diff(ends0, axis=0), axis=1).max())
-        self.offset_m = robot.link_radius_m + pipe.wall_tolerance_m  # the certificate's capsule offset
-        self.accept_m = tolerance_m / 2.0 + ROUNDING_M
-        name = f"validity_{pipe.name}".replace("-", "_")
-        name = name if name.isidentifier() else "validity"
-        coarse, self.sag_m = self._verdict(parts, name)
-        fine, self.fine_sag_m = self._verdict(max(parts, fine_parts), f"{name}_fine")
-        chunk = chunked(coarse, robot.nq, BATCH_CHUNK, f"{name}_chunk")  # row-major (BATCH_CHUNK, nq) in one vector
-        self._background = BackgroundCompiled((coarse, chunk, fine), name)
-        self.interpreted = self._background.interpreted
-
-    @property
-    def generation(self) -> int:
-        """0 while interpreted, 1 once compiled."""
-        return self._background.generation
-
-    def _verdict(self, parts: int, name: str) -> tuple[ca.Function, float]:
-        """The verdict function with ``parts`` parts per link (or more, see below), and its sag bound [m]."""
-        robot, pipe = self.robot, self.pipe
-        parts = max(parts, math.ceil(self.length_m / (2.0 * self.offset_m)))  # the sag bound needs h / 2 <= offset
-        h = self.length_m / parts
-        sag = self.kappa_per_m * h * h / 8.0
-        q = ca.SX.sym("q", robot.nq)
-        ends = symbolic_link_ends(robot, q)
-        fractions = [k / parts for k in range(1, parts)]
-        inner = ca.horzcat(*[ends[:, j] + f * (ends[:, j + 1] - ends[:, j])
-                             for j in range(robot.n_joints) for f in fractions])
-        d2_ends = centerline_squared_distances_sx(pipe, ends)
-        d2_joints = largest(d2_ends[1:])  # sqrt is monotone: the largest distance is the root of the largest square
-        d2_links = larger(d2_joints, larger(d2_ends[0], largest(centerline_squared_distances_sx(pipe, inner))))
-        capsule = pipe.radius_m - self.offset_m - ca.sqrt(larger(d2_links, 0.0))
-        joints = pipe.radius_m - self.d_safe - ca.sqrt(larger(d2_joints, 0.0))
-        lo, hi = robot.q_lower - 1e-9, robot.q_upper + 1e-9  # the test of HRM.within_limits (false for NaN)
-        inside = _all([ca.logic_and(q[i] >= lo[i], q[i] <= hi[i]) for i in range(robot.nq)])
-        verdict = ca.if_else(
-            ca.logic_not(inside), _OUTSIDE,
-            ca.if_else(smaller(capsule, joints) < -ROUNDING_M, _INVALID,
-                       ca.if_else(ca.logic_and(capsule >= self.accept_m + sag, joints >= self.accept_m),
-                                  _VALID, _UNDECIDED)))
-        return ca.Function(name, [q], [verdict], {"cse": True}), sag
-
-    def current(self) -> tuple[int, tuple[ca.Function, ...]]:
-        """(generation: 0 interpreted, 1 compiled; the coarse, chunk and fine functions)."""
-        return self._background.current()
-
-    def wait(self, timeout_s: float | None) -> bool:
-        """Block until the compile finished (at most ``timeout_s``); True if compiled."""
-        return self._background.wait(timeout_s)
-
-
-@functools.lru_cache(maxsize=16)
-def _fast_functions(robot: HRM, pipe: Pipe, d_safe: float, tolerance_m: float) -> _FastFunctions:
-    """The fast path of a robot, pipe and rule, built once (kept for the 16 most recent)."""
-    return _FastFunctions(robot, pipe, d_safe, tolerance_m)
 
 
 @functools.lru_cache(maxsize=16)

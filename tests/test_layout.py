@@ -18,7 +18,7 @@ PACKAGE = Path(hrmopt.__file__).resolve().parent
 FLOORS = [
     {"errors", "documents", "codegen", "_codegen_worker"},
     {"kinematics", "robot", "robot_file", "urdf_import", "centerline", "pipe", "servos", "inertia"},
-    {"clearance", "certificate", "fastclearance", "validity", "loading"},
+    {"clearance", "certificate", "fastclearance", "fastverdict", "validity", "loading"},
     {"configuration", "motion"},
     {"crawl", "tracking"},
     {"inspection"},
@@ -100,3 +100,21 @@ def test_sizes() -> None:
                                         if not m.name.endswith("__main__")))
 def test_every_module_imports(name: str) -> None:
     importlib.import_module(name)
+
+
+def test_every_data_file_the_package_reads_is_package_data() -> None:
+    """C sources, pipes, robots: a wheel or a non-editable install must carry them (pyproject's package-data)."""
+    import fnmatch
+    import tomllib
+
+    config = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())
+    patterns = config["tool"]["setuptools"]["package-data"]["hrmopt"]
+    data = [p for p in PACKAGE.rglob("*") if p.is_file() and p.suffix in {".c", ".yaml", ".urdf"}]
+    assert any(p.name == "fastclearance.c" for p in data)
+
+    def shipped(rel: tuple[str, ...]) -> bool:  # setuptools' glob: "*" stays within one folder
+        return any(len(pat.split("/")) == len(rel) and all(map(fnmatch.fnmatch, rel, pat.split("/")))
+                   for pat in patterns)
+
+    missing = [str(p.relative_to(PACKAGE)) for p in data if not shipped(p.relative_to(PACKAGE).parts)]
+    assert not missing, missing

@@ -242,8 +242,15 @@ def test_pruned_batch_is_exact_and_the_fallback_is_the_certifier(robot, pipe1, v
     np.testing.assert_array_equal(validator.batch(qs[:50]), validator.certifier.configuration_bounds(qs[:50]).min(axis=1))
     assert fast.links.fine_parts == [26] * 8 and fast.links.fine_sag_m <= validator.certifier.tolerance_m  # 10 * (0.1/26)^2 / 8
 
+THREE_BENDS = {"name": "three-bends", "radius": 0.1, "segments": [
+    {"straight": 0.3}, {"bend": {"angle_deg": 50, "radius": 0.35, "plane_deg": 20}}, {"straight": 0.1},
+    {"bend": {"angle_deg": 40, "radius": 0.5, "plane_deg": 200}}, {"bend": {"angle_deg": 30, "radius": 0.3, "plane_deg": 90}},
+    {"straight": 0.6}]}
+
+
+@pytest.mark.parametrize("d_safe", [0.03, 0.0])
 @pytest.mark.parametrize("shape", ["straight", "three bends, 16 joints"])
-def test_batch_on_other_pipes_and_robots(shape) -> None:
+def test_batch_on_other_pipes_and_robots(shape, d_safe) -> None:
     """The C is generated for any pipe and joint count: certified and within tolerance of the certifier."""
     from hrmopt.robot import RobotDescription
 
@@ -252,12 +259,8 @@ def test_batch_on_other_pipes_and_robots(shape) -> None:
         pipe = Pipe.from_dict({"name": "plain", "radius": 0.09, "segments": [{"straight": 1.2}]})
     else:
         robot = HRM(RobotDescription(n_joints=16, link_length_m=0.05, rail_lower_m=-1.6))
-        pipe = Pipe.from_dict({"name": "three-bends", "radius": 0.1, "segments": [
-            {"straight": 0.3}, {"bend": {"angle_deg": 50, "radius": 0.35, "plane_deg": 20}}, {"straight": 0.1},
-            {"bend": {"angle_deg": 40, "radius": 0.5, "plane_deg": 200}}, {"bend": {"angle_deg": 30, "radius": 0.3,
-                                                                                    "plane_deg": 90}},
-            {"straight": 0.6}]})
-    validator = StateValidator(robot, pipe)
+        pipe = Pipe.from_dict(THREE_BENDS)
+    validator = StateValidator(robot, pipe, d_safe=d_safe)
     assert validator.wait_compiled(300.0)
     rng = np.random.default_rng(5)
     straight = robot.q_straight(-0.3)
@@ -268,5 +271,32 @@ def test_batch_on_other_pipes_and_robots(shape) -> None:
     tol = validator.certifier.tolerance_m
     assert np.all(np.abs(values - certifier) <= tol + 1e-9), np.abs(values - certifier).max()
     assert np.all(values <= _dense_exact(validator, qs) + 1e-9)
-    np.testing.assert_array_equal(values, validator._clearance().values(qs, prune=False))
     assert (values > 0.0).sum() > 150  # near the axis: many valid states, not only failures
+    raw = validator._clearance().native.function
+    pruned, exhaustive = raw(qs, True), raw(qs, False)  # the C's own outputs: values and refined flags
+    np.testing.assert_array_equal(pruned[0], exhaustive[0])
+    np.testing.assert_array_equal(pruned[1], exhaustive[1])
+    if d_safe == 0.0:  # the capsules hold the minimum: their fine sag and the branch and bound are used
+        assert pruned[1].mean() > 0.3
+        if shape != "straight":  # (no bend: kappa = 0, no sag)
+            assert (certifier - values).max() > 0.5 * tol
+
+
+def test_batch_without_a_compiler_is_the_certifier(robot, tmp_path, monkeypatch, caplog) -> None:
+    import logging
+
+    import hrmopt.codegen as codegen
+
+    monkeypatch.setenv("HRMOPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "false")  # a compiler that fails at once
+    monkeypatch.setattr(codegen, "_BUILDS", {})
+    pipe = Pipe.from_dict({**THREE_BENDS, "name": "no-compiler", "radius": 0.095})  # a library no test built
+    with caplog.at_level(logging.WARNING, logger="hrmopt"):
+        validator = StateValidator(robot, pipe)
+        assert not validator.wait_compiled(120.0) and not validator.fast_path_compiled
+    assert "keeping the certifier for StateValidator.batch" in caplog.text
+    qs = robot.q_straight(-0.3) + np.random.default_rng(2).normal(0.0, 0.02, (20, robot.nq))
+    np.testing.assert_array_equal(validator.batch(qs), validator.certifier.configuration_bounds(qs).min(axis=1))
+    assert not validator._clearance().refined(qs).any()
+    with pytest.raises(InputError, match="Q"):
+        validator._clearance().values(qs[0])  # one configuration as a 1-D array: the C would read past it
