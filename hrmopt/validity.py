@@ -191,9 +191,10 @@ class StateValidator:
         """Signed clearance of each configuration of an (N, nq) array [m], shape (N,).
 
         The certifier's value (a certified lower bound within ``tolerance_m`` of the exact one),
-        computed in C in two stages (:mod:`hrmopt.fastclearance`, about 2 us per state); about 1 % of
-        random states go to the certifier itself. Until the C is compiled (seconds, once per machine,
-        in the background; :meth:`wait_compiled`) the certifier computes every state.
+        computed in C in two stages (:mod:`hrmopt.fastclearance`, about 2 us per state), with the
+        certifier's branch and bound, also in C, for links through the wall. Until the C is compiled
+        (seconds, once per machine, in the background; :meth:`wait_compiled`) the certifier computes
+        every state.
         """
         qs = self._states(q_batch)
         if not len(qs):
