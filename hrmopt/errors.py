@@ -95,3 +95,21 @@ def check_positive(field: str, value: Any, upper: float | None = None) -> float:
     if upper is not None and value >= upper:
         raise InputError(field, value, allowed)
     return float(value)
+
+
+def real_array(field: str, value: Any, allowed: str, error: type[InputError] = InputError, shown: Any = None) -> Any:
+    """``value`` as a float numpy array, or ``error(field, value, allowed)`` if it is not one.
+
+    Strings, ragged nesting and complex numbers are refused here, with the field's name, instead
+    of failing (or warning and dropping the imaginary part) deep inside numpy. The shape and
+    finiteness are the caller's to check. ``shown`` replaces ``value`` in the message (for big inputs).
+    """
+    import numpy as np  # the models' numerics; this module stays importable without them
+
+    try:
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "biuf":  # bool, integers, floats (not complex, strings, objects)
+            raise TypeError(f"dtype {raw.dtype}")
+        return raw.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise error(field, value if shown is None else shown, allowed) from exc

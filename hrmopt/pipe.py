@@ -34,7 +34,7 @@ import yaml
 
 from .centerline import Bend, CenterlineDistance, Piece, Straight, rotation
 from .documents import read_document
-from .errors import PipeSpecError, TargetError
+from .errors import PipeSpecError, TargetError, real_array
 
 #: Wall mesh resolution: vertices around the circumference, and degrees between rings in bends.
 WALL_N_AROUND = 96
@@ -214,15 +214,17 @@ class Pipe:
             s = spec.get("s")
             if not isinstance(s, (int, float)) or not math.isfinite(s) or not (0.0 <= s <= self.length_m):
                 raise TargetError("target.s", s, f"an arc length in [0, {self.length_m:.6g}] m")
-            off = np.asarray(spec.get("offset", (0.0, 0.0)), dtype=float)
+            off = real_array("target.offset", spec.get("offset", (0.0, 0.0)), "two finite numbers [n, b] in m",
+                             TargetError)
             if off.shape != (2,) or not np.all(np.isfinite(off)):
                 raise TargetError("target.offset", spec.get("offset"), "two finite numbers [n, b] in m")
             if np.linalg.norm(off) >= self.radius_m:
                 raise TargetError("target.offset", off.tolist(), f"|offset| < pipe radius {self.radius_m} m")
             return self.cross_section_point(float(s), off)
-        arr = np.asarray(spec, dtype=float)
+        allowed = "[x, y, z] in m (three finite numbers) or {s, offset}"
+        arr = real_array("target", spec, allowed, TargetError)
         if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-            raise TargetError("target", spec, "[x, y, z] in m (three finite numbers) or {s, offset}")
+            raise TargetError("target", spec, allowed)
         s, d = self.project(arr)
         if not (0.0 <= s <= self.length_m) or d >= self.radius_m or arr[0] < 0.0:
             raise TargetError(

@@ -50,7 +50,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .certificate import TOLERANCE_M, Certifier, ClearanceCertificate
-from .errors import InputError
+from .errors import InputError, real_array
 from .fastclearance import FastClearance
 from .fastverdict import INVALID, UNDECIDED, VALID, BoundFunction, FastVerdict, run_chunked, verdict_functions
 from .pipe import Pipe
@@ -87,7 +87,7 @@ class StateValidator:
 
     # ------------------------------------------------------------ input checks
     def _state(self, q: npt.ArrayLike, name: str = "q") -> np.ndarray:
-        arr = np.asarray(q, dtype=float)
+        arr = real_array(name, q, f"{self.robot.nq} real numbers [rail_m, {self.robot.n_joints} angles_rad]")
         if arr.shape != (self.robot.nq,):
             raise InputError(name, np.shape(q), f"shape ({self.robot.nq},): [rail_m, {self.robot.n_joints} angles_rad]")
         if not np.all(np.isfinite(arr)):
@@ -95,7 +95,7 @@ class StateValidator:
         return arr
 
     def _states(self, q_batch: np.ndarray) -> np.ndarray:
-        arr = np.asarray(q_batch, dtype=float)
+        arr = real_array("Q", q_batch, f"an (N, {self.robot.nq}) array of real numbers", shown=type(q_batch).__name__)
         if arr.ndim != 2 or arr.shape[1] != self.robot.nq:
             raise InputError("Q", np.shape(q_batch), f"shape (N, {self.robot.nq})")
         bad = ~np.all(np.isfinite(arr), axis=1)
@@ -161,8 +161,8 @@ class StateValidator:
             bound = self._bind()
         coarse = bound[0]
         try:
-            if len(q) != self.robot.nq:
-                return UNDECIDED
+            if len(q) != self.robot.nq or (isinstance(q, np.ndarray) and q.dtype.kind not in "biuf"):
+                return UNDECIDED  # the certifier path's checks name the problem
             coarse.arg[:] = q
         except (TypeError, ValueError):
             return UNDECIDED

@@ -81,6 +81,11 @@ def test_targets_from_arc_length_and_offset(pipe1: Pipe) -> None:
         ([0.1, 0.5, 0.0], "target"),
         ([-0.2, 0.0, 0.0], "target"),
         ([0.1, 0.0], "target"),
+        ("abc", "target"),
+        (["a", "b", "c"], "target"),
+        ([[0.1, 0.0], [0.0]], "target"),
+        ([0.1j, 0.0, 0.0], "target"),
+        ({"s": 0.3, "offset": "ab"}, "target.offset"),
     ],
 )
 def test_bad_targets_raise(pipe1: Pipe, spec: object, field: str) -> None:

@@ -84,6 +84,15 @@ def test_batch_of_ten_thousand(robot, validator, q_planned) -> None:
 def test_bad_input_names_the_field(robot, pipe1, validator) -> None:
     with pytest.raises(InputError, match="q"):
         validator.is_valid(np.zeros(5))
+    for bad in ("abc", ["a"] * 9, [[0.0, 1.0], [2.0]], np.ones(9) * 1j):  # no numpy error or ComplexWarning
+        with pytest.raises(InputError, match="q"):
+            validator.is_valid(bad)
+        with pytest.raises(InputError, match="q_a"):
+            validator.motion_valid(bad, np.zeros(9))
+    with pytest.raises(InputError, match="Q"):
+        validator.valid_batch([[0.0] * 9, [1.0, 2.0]])
+    with pytest.raises(InputError, match="Q"):
+        validator.batch(np.ones((3, 9)) * 1j)
     with pytest.raises(InputError, match="q"):
         validator.clearance(np.full(9, np.nan))
     with pytest.raises(InputError, match=r"Q\[1\]"):
