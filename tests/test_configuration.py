@@ -201,6 +201,30 @@ def test_unreachable_target_fails_with_diagnosis(planners: dict) -> None:
                                    "and the target is beyond the arm's reach")
 
 
+def test_target_near_the_entrance_names_the_rail_floor(robot, planners: dict) -> None:
+    """s = 0.1 m needs the rail behind its floor (lower limit + arm length): the failure says so, and
+    ConfigurationPlanner.solve(rail_bounds_m=...) solves it with the rail further back."""
+    planner = planners["pipe1"]
+    res = planner.solve({"s": 0.1})
+    floor = robot.q_lower[0] + robot.arm_length_m
+    assert not res.success and res.violated_constraint in ("tube", "tip_position")
+    assert res.rail_bounds_m == pytest.approx((floor, robot.q_upper[0]))
+    assert res.q[0] == pytest.approx(floor, abs=1e-6)
+    assert f"the rail is at its lower bound ({floor:g} m" in res.failure_reason()
+    freed = planner.solve({"s": 0.1}, rail_bounds_m=(robot.q_lower[0], robot.q_upper[0]))
+    assert freed.success and freed.q[0] < floor - 0.05 and freed.min_clearance_m > 0.0
+
+
+def test_plan_configuration_takes_planner_options(robot, pipe1) -> None:
+    from hrmopt.configuration import PlannerOptions
+
+    res = plan_configuration(robot, pipe1, {"s": 0.65}, PlannerOptions(objective="paper"), min_clearance_m=0.002)
+    assert res.success and res.min_clearance_m >= 0.002 - 1e-9
+    for bad in ({"d_safe": "x"}, {"min_clearance_m": None}, {"regularization": "a"}):
+        with pytest.raises(InputError, match=next(iter(bad))):
+            plan_configuration(robot, pipe1, {"s": 0.65}, **bad)
+
+
 def test_target_near_wall_is_infeasible_not_an_error(planners: dict) -> None:
     res = planners["pipe1"].solve({"s": 0.1, "offset": [0.09, 0.0]})  # inside the pipe, but the capsule can't fit
     assert not res.success

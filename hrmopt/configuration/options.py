@@ -81,22 +81,27 @@ class PlannerOptions:
         if pipe.radius_m - robot.link_radius_m <= pipe.wall_tolerance_m:
             raise InputError("pipe radius", pipe.radius_m, f"> {robot.link_radius_m + pipe.wall_tolerance_m:.4g} m: "
                              f"the pipe is too narrow for the robot's link capsules (radius {robot.link_radius_m} m)")
-        if not (math.isfinite(self.d_safe) and 0.0 <= self.d_safe < pipe.radius_m):
+        if not (_finite(self.d_safe) and 0.0 <= self.d_safe < pipe.radius_m):
             raise InputError("d_safe", self.d_safe, f"a distance in [0, {pipe.radius_m}) m (pipe radius)")
         if self.constraint not in ("joints", "links"):
             raise InputError("constraint", self.constraint, "'joints' or 'links'")
         if self.objective not in ("paper", "smooth"):
             raise InputError("objective", self.objective, "'paper' or 'smooth'")
         free = pipe.radius_m - robot.link_radius_m
-        if not (math.isfinite(self.min_clearance_m) and 0.0 <= self.min_clearance_m < free):
+        if not (_finite(self.min_clearance_m) and 0.0 <= self.min_clearance_m < free):
             raise InputError("min_clearance_m", self.min_clearance_m, f"a distance in [0, {free:.4g}) m")
         if not (isinstance(self.points_per_link, int) and 1 <= self.points_per_link <= 20):
             raise InputError("points_per_link", self.points_per_link, "an integer in [1, 20]")
-        if not (math.isfinite(self.sweep_margin_m) and 0.0 <= self.sweep_margin_m < 0.02):
+        if not (_finite(self.sweep_margin_m) and 0.0 <= self.sweep_margin_m < 0.02):
             raise InputError("sweep_margin_m", self.sweep_margin_m, "a distance in [0, 0.02) m")
-        if not (self.regularization >= 0.0 and math.isfinite(self.regularization)):
+        if not (_finite(self.regularization) and self.regularization >= 0.0):
             raise InputError("regularization", self.regularization, "a finite number >= 0")
         if self.solver not in ("sqp", "ipopt"):
             raise InputError("solver", self.solver, "'sqp' or 'ipopt'")
         if not (isinstance(self.sqp_max_iter, int) and 0 <= self.sqp_max_iter <= 1000):
             raise InputError("sqp_max_iter", self.sqp_max_iter, "an integer in [0, 1000]")
+
+
+def _finite(value: Any) -> bool:
+    """True for a finite real number (not a bool, a string or None)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

@@ -326,6 +326,7 @@ class ConfigurationPlanner:
             violated_constraint=None if ok else worst, violation=float(amount),
             objective=float(self._objective(x, p)[0][0]), pipe=self.pipe.name, solver=solver, **self._provenance,
             link_margin_m=() if margin is None else tuple(float(v) for v in margin), plain_clearance_m=plain,
+            rail_bounds_m=(float(lbx[0]), float(ubx[0])),
         )
 
 
@@ -359,7 +360,7 @@ def plan_configuration(
     robot: HRM,
     pipe: Pipe,
     target: Any,
-    d_safe: float = 0.03,
+    d_safe: float | PlannerOptions = 0.03,
     *,
     q_init: np.ndarray | None = None,
     **options: Any,
@@ -368,15 +369,20 @@ def plan_configuration(
 
     A convenience wrapper that builds a :class:`ConfigurationPlanner` (cached per
     robot, pipe and options) and solves once. ``options`` are
-    :class:`PlannerOptions` fields (``constraint``, ``objective``, ``min_clearance_m``, ...).
+    :class:`PlannerOptions` fields (``constraint``, ``objective``, ``min_clearance_m``, ...);
+    a whole :class:`PlannerOptions` may be passed instead of ``d_safe`` (``options`` then
+    replace its fields).
 
     Example:
         >>> r = plan_configuration(HRM.default(), Pipe.load("pipe1"), {"s": 0.65})
         >>> r.success
         True
     """
-    planner = cached_planner(robot, pipe, PlannerOptions(d_safe=d_safe, **options))
-    return planner.solve(target, q_init=q_init)
+    if isinstance(d_safe, PlannerOptions):
+        opts = replace(d_safe, **options)
+    else:
+        opts = PlannerOptions(d_safe=d_safe, **options)
+    return cached_planner(robot, pipe, opts).solve(target, q_init=q_init)
 
 
 @lru_cache(maxsize=32)

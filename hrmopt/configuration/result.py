@@ -36,6 +36,9 @@ class ConfigurationResult:
         link_margin_m: Loaded-arm margins per link kept from the wall [m] (``hardware_margin``;
             ``()``: none). With them ``min_clearance_m`` is the certified clearance less the margins.
         plain_clearance_m: Certified clearance without the margins [m] (= ``min_clearance_m`` without).
+        rail_bounds_m: The rail's bounds in this solve [m]: (the robot's lower limit + the arm's
+            length, so that the crawl's straight start fits behind the entrance, or ``rail_bounds_m``
+            as given; the upper limit). ``(nan, nan)`` if unknown.
     """
 
     success: bool
@@ -57,6 +60,7 @@ class ConfigurationResult:
     pipe_spec: dict[str, Any] = field(default_factory=dict, compare=False)
     link_margin_m: tuple[float, ...] = ()
     plain_clearance_m: float = float("nan")
+    rail_bounds_m: tuple[float, float] = (float("nan"), float("nan"))
     meta: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def failure_reason(self) -> str:
@@ -73,9 +77,17 @@ class ConfigurationResult:
         unit = {"joint_limits": " rad", "joint_change": " rad", "tip_axis": " (cosine)"}.get(name, " m")
         text = f"{name} violated by {self.violation:.3g}{unit}"
         rail = self.robot.get("rail", {}) if isinstance(self.robot, dict) else {}
-        upper = rail.get("upper_m")
-        if name in ("tip_position", "tube") and upper is not None and self.q[0] >= float(upper) - 1e-6:
+        lower, upper = self.rail_bounds_m
+        upper = rail.get("upper_m") if upper != upper else upper  # results made before rail_bounds_m existed
+        if name not in ("tip_position", "tube") or not np.isfinite(self.q[0]):
+            return text
+        if upper is not None and self.q[0] >= float(upper) - 1e-6:
             text += f": the rail is at its limit ({float(upper):g} m) and the target is beyond the arm's reach"
+        elif lower == lower and self.q[0] <= lower + 1e-6:
+            text += (f": the rail is at its lower bound ({lower:g} m, where the straight arm still fits on the "
+                     f"rail behind the entrance) and the target is too close to the entrance to be reached "
+                     f"from there without touching the wall (ConfigurationPlanner.solve(..., rail_bounds_m=...) "
+                     f"allows the rail further back, without the crawl's straight start)")
         return text
 
     def to_dict(self) -> dict[str, Any]:
