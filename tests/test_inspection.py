@@ -349,3 +349,20 @@ def test_a_mission_that_succeeds_can_leave(robot):
     assert insp.executed.q[:, 0].min() >= exit_floor
     out = crawl_out(robot, pipe, insp.executed.q_end)
     assert out.success and out.report is not None and out.report.min_clearance_m >= 0.0
+
+
+def test_a_path_whose_start_cannot_be_reached_is_a_failed_result(robot, pipes, capsys):
+    """s = 0.05 m: no insertion configuration reaches the path's start. The result (and the CLI, exit
+    code 3) says which constraint is violated and by how much; nothing is planned or executed."""
+    from hrmopt.errors import InfeasibleError
+
+    pipe = pipes["pipe1"]
+    res = inspect_path(robot, pipe, "circle", s=0.05)
+    assert not res.success and res.error.startswith("start: no insertion configuration reaches")
+    assert "tube violated by" in res.error and "rail is at its lower bound" in res.error
+    assert res.plan.failed_index == 0 and len(res.executed.t_s) == 1
+    assert res.min_clearance_m < 0.0  # the start it would need collides: the certificate says so
+    with pytest.raises(InfeasibleError, match="tube"):
+        start_configuration(robot, pipe, inspection_path(pipe, "circle", 0.05).start)
+    assert main(["inspect", "--pipe", "pipe1", "--s", "0.05"]) == 3
+    assert "FAILED: start: no insertion configuration reaches" in capsys.readouterr().out

@@ -10,8 +10,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..configuration import PlannerOptions, cached_planner
-from ..errors import InputError, check_positive
+from ..configuration import ConfigurationResult, PlannerOptions, cached_planner
+from ..errors import InfeasibleError, InputError, check_positive
 from ..pipe import Pipe
 from ..robot import HRM
 from .nlp import HorizonNLP
@@ -367,8 +367,32 @@ class InspectionPlanner:
 
 
 def start_configuration(robot: HRM, pipe: Pipe, target: np.ndarray | dict[str, Any]) -> np.ndarray:
-    """The configuration insertion ends in for ``target`` (the core planner, default options)."""
-    res = cached_planner(robot, pipe, PlannerOptions()).solve(target)
+    """The configuration insertion ends in for ``target`` (the core planner, default options).
+
+    Raises :class:`~hrmopt.errors.InfeasibleError` (naming the violated constraint and by how much)
+    if there is none; :func:`start_result` returns the failed result instead.
+    """
+    res = start_result(robot, pipe, target)
     if not res.success:
-        raise InputError("s", target, f"a reachable insertion target ({res.violated_constraint}: {res.violation:.3g})")
+        raise InfeasibleError(f"insertion configuration for the start {np.round(res.target, 4).tolist()}: "
+                              f"{res.violated_constraint}", res.violation, f"<= 0 ({res.failure_reason()})")
     return res.q
+
+
+def start_result(robot: HRM, pipe: Pipe, target: np.ndarray | dict[str, Any]) -> ConfigurationResult:
+    """:func:`start_configuration`'s solve, success or not."""
+    return cached_planner(robot, pipe, PlannerOptions()).solve(target)
+
+
+def unplanned(planner: InspectionPlanner, waypoints: np.ndarray, q_start: np.ndarray, status: str) -> InspectionPlan:
+    """The failed plan of a path that could not start (no waypoint solved): every row is ``q_start``."""
+    robot, n = planner.robot, len(waypoints)
+    q = np.tile(q_start, (n, 1))
+    clear = planner.core.certifier.configuration_bounds(q_start[None]).min(axis=1)
+    o = planner.options
+    return InspectionPlan(
+        success=False, q=q, q_start=q_start, waypoints=np.asarray(waypoints, dtype=float).reshape(n, 3),
+        tip_error_m=np.linalg.norm(np.asarray(waypoints, dtype=float).reshape(n, 3) - robot.tip_position(q_start), axis=1),
+        min_clearance_m=np.repeat(clear, n), joint_change_rad=np.zeros(n), solve_time_s=np.zeros(n),
+        iterations=np.zeros(n, dtype=int), plan_time_s=0.0, verify_time_s=0.0, scheme=o.scheme, objective=o.objective,
+        solver=o.resolved_solver, horizon=o.stages, failed_index=0, status=status)

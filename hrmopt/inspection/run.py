@@ -19,7 +19,7 @@ from ..tracking import Tracker, TrackerOptions, TrackingRun, track
 from ..motion.trajectory import Trajectory
 from ..motion.verify import TrajectoryReport, verify_trajectory
 from .paths import InspectionPath, inspection_path
-from .planner import InspectionOptions, InspectionPlan, InspectionPlanner, start_configuration
+from .planner import InspectionOptions, InspectionPlan, InspectionPlanner, start_result, unplanned
 
 log = logging.getLogger(__name__)
 
@@ -148,7 +148,8 @@ def inspect_path(
         path: ``"circle"``, ``"triangle"``, a polyline of world points, or an :class:`InspectionPath`.
         s: Arc length of the cross-section of the circle/triangle [m].
         controller: ``"qp"`` (default) or ``"pinv"`` (Eq. 8).
-        q_start: Start configuration (default: :func:`start_configuration` for the path's start).
+        q_start: Start configuration (default: :func:`~hrmopt.inspection.start_configuration` for the
+            path's start; if it has none, the result fails with ``error`` naming the violated constraint).
         planning: :class:`InspectionOptions` (default: sequential Eq. 13).
         tracking: :class:`TrackerOptions` (its ``controller`` is replaced by ``controller``;
             the rail is free iff the plan may move it).
@@ -166,18 +167,25 @@ def inspect_path(
     ipath = path if isinstance(path, InspectionPath) else inspection_path(pipe, path, s, **path_options)
     popts = planning if planning is not None else InspectionOptions()
     topts = tracking if tracking is not None else TrackerOptions()
-    q0 = start_configuration(robot, pipe, ipath.start) if q_start is None else robot.check_configuration(q_start)
+    start_error = ""
+    if q_start is None:
+        start = start_result(robot, pipe, ipath.start)
+        q0 = np.clip(start.q, robot.q_lower, robot.q_upper) if np.all(np.isfinite(start.q)) else robot.q_straight()
+        if not start.success:  # a failed result, not an error: no waypoint is planned or executed
+            start_error = f"start: no insertion configuration reaches the path's start ({start.failure_reason()})"
+    else:
+        q0 = robot.check_configuration(q_start)
     planner = InspectionPlanner(robot, pipe, popts)
     topts = TrackerOptions(**{**topts.__dict__, "controller": controller, "rail_free": popts.rail_travel_m > 0,
                               "rail_bounds_m": planner.rail_bounds(q0)})  # the same rail range as the plan
     topts.validate()
-    plan = planner.plan(ipath, q0)
+    plan = unplanned(planner, ipath.points, q0, start_error) if start_error else planner.plan(ipath, q0)
     tracker = Tracker(robot, pipe, topts)
     tip_path_m = np.vstack([robot.tip_position(q0), ipath.points])
     n_steps = float(np.linalg.norm(np.diff(tip_path_m, axis=0), axis=1).sum()) / speed_m_s / topts.dt_s
     if n_steps > _TRACKING_STEPS_ANNOUNCED:
         log.info("tracking: %d waypoints, about %d control steps", len(ipath.points), n_steps)
-    error = "" if plan.success else f"plan: {plan.status}"
+    error = start_error or ("" if plan.success else f"plan: {plan.status}")
     n_ok = len(ipath.points) if plan.success else max(plan.failed_index, 0)
     try:
         run = track(tracker, q0, ipath.points[:n_ok], plan.q[:n_ok], speed_m_s)
