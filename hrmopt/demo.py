@@ -108,6 +108,10 @@ def run_mission(robot: HRM, pipe: Pipe, target: Any, path: str = "circle", *, si
         return _finish(result, folder, t_start, robot, pipe, tgt)
     ins = plan.insertion
     result.phases.append(_crawl_phase("insertion", ins, has_target=True))
+    if not ins.success:  # nothing is planned from a colliding insertion
+        say(f"insertion failed: {ins.failure_reason()}; the mission stops here")
+        result.files += _write_json(folder, cfg, ins, None, None, None)
+        return _finish(result, folder, t_start, robot, pipe, tgt)
 
     say(f"planning the {path} inspection (Eq. 13) and tracking it with the QP controller")
     insp = inspect_path(robot, pipe, path=path, s=s, q_start=cfg.q, **shape)
@@ -152,13 +156,14 @@ def _crawl_phase(name: str, crawl: CrawlResult, *, has_target: bool) -> PhaseSum
     assert report is not None
     tip_error = report.final_tip_error_m if has_target else float("nan")
     return PhaseSummary(name, crawl.planning_time_s + crawl.verification_time_s, report.duration_s,
-                        report.min_clearance_m, tip_error, crawl.success)
+                        report.min_clearance_m, tip_error, crawl.success, crawl.failure_reason())
 
 
 def _inspection_phase(insp: Any) -> PhaseSummary:
     """The summary row of the tracked inspection."""
     return PhaseSummary("inspection", insp.plan_time_s, insp.executed.duration_s, insp.min_clearance_m,
-                        insp.tracking_error_max_m, insp.success, f"waypoint error max {insp.waypoint_error_max_m:.1e} m")
+                        insp.tracking_error_max_m, insp.success,
+                        insp.error or f"waypoint error max {insp.waypoint_error_max_m:.1e} m")
 
 
 def _mission(insertion: Trajectory, inspection: Trajectory, exit_: Trajectory, robot: HRM, pipe: Pipe,
@@ -194,17 +199,21 @@ def _execute(robot: HRM, pipe: Pipe, mission: Trajectory, folder: Path, phases: 
     return [folder / "execution.json", folder / "execution.jsonl"]
 
 
-def _write_json(folder: Path, cfg: Any, ins: Any, insp: Any, ex: Any, mission: Trajectory) -> list[Path]:
+def _write_json(folder: Path, cfg: Any, ins: Any, insp: Any, ex: Any, mission: Trajectory | None) -> list[Path]:
+    """The phase results as JSON files (the phases that ran: ``None`` for those that did not)."""
     files = {
-        "configuration.json": cfg.to_json(),
-        "insertion.json": json.dumps(ins.to_dict()),
-        "inspection.json": insp.to_json(),
-        "exit.json": json.dumps(ex.to_dict()),
-        "mission_trajectory.json": mission.to_json(),
+        "configuration.json": cfg,
+        "insertion.json": ins,
+        "inspection.json": insp,
+        "exit.json": ex,
+        "mission_trajectory.json": mission,
     }
-    for name, text in files.items():
-        (folder / name).write_text(text)
-    return [folder / n for n in files]
+    written = []
+    for name, item in files.items():
+        if item is not None:
+            (folder / name).write_text(item.to_json())
+            written.append(folder / name)
+    return written
 
 
 def _write_plots(folder: Path, robot: HRM, pipe: Pipe, insertion: Trajectory, insp: Any,

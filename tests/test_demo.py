@@ -80,3 +80,21 @@ def test_mission_command_for_an_offset_target_records_what_it_ran(tmp_path, caps
     for f in out.glob("*.json"):  # strict JSON everywhere: no bare NaN or Infinity
         json.loads(f.read_text(), parse_constant=lambda c, name=f.name: pytest.fail(f"{name}: non-strict JSON {c}"))
     assert main(["mission", "--size", "-1", "--out", str(tmp_path / "bad")]) == 2
+
+
+def test_a_failed_insertion_stops_the_mission_and_says_why(robot, pipe1, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """s = 0.2 m: the configuration solves but its crawl collides; nothing is planned from it."""
+    from hrmopt.crawl import plan_insertion
+    from hrmopt.demo import run_mission
+
+    result = run_mission(robot, pipe1, {"s": 0.2}, out_dir=tmp_path / "m", execute=False, viewer=False)
+    assert not result.ok and [p.phase for p in result.phases] == ["configuration", "insertion"]
+    insertion = result.phases[1]
+    assert not insertion.ok and insertion.min_clearance_m < 0.0
+    assert re.fullmatch(r"certified clearance -\d+\.\d\d mm < 0 at link \d, t = \d+\.\d\d s", insertion.note)
+    assert sorted(p.name for p in result.files) == ["configuration.json", "insertion.json", "mission.json",
+                                                    "summary.json"]
+    plan = plan_insertion(robot, pipe1, {"s": 0.2})
+    record = json.loads(plan.to_json())
+    assert record["failure_reason"] == f"crawl: {insertion.note}" == f"crawl: {plan.insertion.failure_reason()}"
+    assert json.loads(plan.insertion.to_json())["failure_reason"] == insertion.note

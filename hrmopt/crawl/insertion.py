@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import dataclass
 
@@ -54,7 +55,20 @@ class InsertionPlan:
             "sweep_margin_m": self.sweep_margin_m,
             "solve_time_s": self.solve_time_s,
             "success": self.success,
+            "failure_reason": self.failure_reason(),
         }
+
+    def failure_reason(self) -> str:
+        """Why the insertion failed, in words with units (``""`` on success)."""
+        if not self.configuration.success:
+            return f"configuration: {self.configuration.failure_reason()}"
+        if self.insertion is None or self.insertion.success:
+            return ""
+        return f"crawl: {self.insertion.failure_reason()}"
+
+    def to_json(self) -> str:
+        """JSON text of :meth:`to_dict`."""
+        return json.dumps(self.to_dict())
 
 
 def plan_insertion(

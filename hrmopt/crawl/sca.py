@@ -27,6 +27,7 @@ configuration, played backwards: no re-optimisation.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import time
@@ -121,15 +122,33 @@ class CrawlResult:
         """Verified collision-free and within limits."""
         return self.report is not None and self.report.collision_free and self.report.within_limits
 
+    def failure_reason(self) -> str:
+        """Why the crawl is not a verified motion, in words with units (``""`` on success)."""
+        report = self.report
+        if report is None:
+            return "not verified (verify=False)"
+        reasons = []
+        if not report.collision_free:
+            reasons.append(f"certified clearance {report.min_clearance_m * 1e3:.2f} mm < 0 at link "
+                           f"{report.min_clearance_link}, t = {report.min_clearance_time_s:.2f} s")
+        if not report.within_limits:
+            reasons.append("a sample leaves the joint or rail limits")
+        return "; ".join(reasons)
+
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict (:meth:`Trajectory.to_dict` plus the report and timings)."""
         d: dict[str, object] = dict(self.trajectory.to_dict())
         d["report"] = None if self.report is None else self.report.to_dict()
+        d["failure_reason"] = self.failure_reason()
         d["planning_time_s"] = self.planning_time_s
         d["verification_time_s"] = self.verification_time_s
         d["hardware_margin"] = {"applied": bool(self.link_margin_m), "link_margin_m": list(self.link_margin_m),
                                 "max_m": max(self.link_margin_m, default=0.0)}
         return d
+
+    def to_json(self) -> str:
+        """JSON text of :meth:`to_dict`."""
+        return json.dumps(self.to_dict())
 
 
 def _paper_knots(robot: HRM, q_final: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
