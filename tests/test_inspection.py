@@ -6,6 +6,7 @@ import json
 import logging
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -366,3 +367,17 @@ def test_a_path_whose_start_cannot_be_reached_is_a_failed_result(robot, pipes, c
         start_configuration(robot, pipe, inspection_path(pipe, "circle", 0.05).start)
     assert main(["inspect", "--pipe", "pipe1", "--s", "0.05"]) == 3
     assert "FAILED: start: no insertion configuration reaches" in capsys.readouterr().out
+
+
+def test_a_waypoint_without_solution_names_the_violated_constraint(robot, pipes):
+    """A circle at s = 0.3 m from the s = 0.65 m start: the inspection's rail travel cannot get there."""
+    pipe = pipes["pipe1"]
+    q0 = start_configuration(robot, pipe, {"s": 0.65})
+    res = inspect_path(robot, pipe, "circle", s=0.3, q_start=q0)
+    assert not res.success and res.plan.failed_index == 0
+    m = re.fullmatch(r"plan: waypoint 0 \[.+\]: (\w+) violated by ([\d.]+) m: the rail is at the lower bound given "
+                     r"to this solve \((-?[\d.]+) m\) and the target cannot be reached from there inside the tube",
+                     res.error)
+    assert m is not None, res.error
+    travel = InspectionPlanner(robot, pipe).options.rail_travel_m
+    assert float(m.group(2)) > 0.1 and float(m.group(3)) == pytest.approx(q0[0] - travel, abs=1e-5)

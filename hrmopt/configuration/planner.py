@@ -327,6 +327,7 @@ class ConfigurationPlanner:
             objective=float(self._objective(x, p)[0][0]), pipe=self.pipe.name, solver=solver, **self._provenance,
             link_margin_m=() if margin is None else tuple(float(v) for v in margin), plain_clearance_m=plain,
             rail_bounds_m=(float(lbx[0]), float(ubx[0])),
+            rail_bounds_given=(bool(lbx[0] != nlp.lbx0[0]), bool(ubx[0] != nlp.ubx0[0])),
         )
 
 

@@ -39,6 +39,8 @@ class ConfigurationResult:
         rail_bounds_m: The rail's bounds in this solve [m]: (the robot's lower limit + the arm's
             length, so that the crawl's straight start fits behind the entrance, or ``rail_bounds_m``
             as given; the upper limit). ``(nan, nan)`` if unknown.
+        rail_bounds_given: Whether each of those bounds was given by the caller (``rail_bounds_m`` of
+            the solve, e.g. an inspection's rail travel) rather than the default.
     """
 
     success: bool
@@ -61,6 +63,7 @@ class ConfigurationResult:
     link_margin_m: tuple[float, ...] = ()
     plain_clearance_m: float = float("nan")
     rail_bounds_m: tuple[float, float] = (float("nan"), float("nan"))
+    rail_bounds_given: tuple[bool, bool] = (False, False)
     meta: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def failure_reason(self) -> str:
@@ -81,13 +84,20 @@ class ConfigurationResult:
         upper = rail.get("upper_m") if upper != upper else upper  # results made before rail_bounds_m existed
         if name not in ("tip_position", "tube") or not np.isfinite(self.q[0]):
             return text
+        given_lower, given_upper = self.rail_bounds_given
         if upper is not None and self.q[0] >= float(upper) - 1e-6:
-            text += f": the rail is at its limit ({float(upper):g} m) and the target is beyond the arm's reach"
-        elif lower == lower and self.q[0] <= lower + 1e-6:
-            text += (f": the rail is at its lower bound ({lower:g} m, where the straight arm still fits on the "
-                     f"rail behind the entrance) and the target is too close to the entrance to be reached "
-                     f"from there without touching the wall (ConfigurationPlanner.solve(..., rail_bounds_m=...) "
-                     f"allows the rail further back, without the crawl's straight start)")
+            if given_upper:
+                return text + (f": the rail is at the upper bound given to this solve ({float(upper):g} m) and the "
+                               f"target is beyond the arm's reach from there")
+            return text + f": the rail is at its limit ({float(upper):g} m) and the target is beyond the arm's reach"
+        if lower == lower and self.q[0] <= lower + 1e-6:
+            if given_lower:
+                return text + (f": the rail is at the lower bound given to this solve ({lower:g} m) and the target "
+                               f"cannot be reached from there inside the tube")
+            return text + (f": the rail is at its lower bound ({lower:g} m, where the straight arm still fits on "
+                           f"the rail behind the entrance) and the target is too close to the entrance to be "
+                           f"reached from there without touching the wall (ConfigurationPlanner.solve(..., "
+                           f"rail_bounds_m=...) allows the rail further back, without the crawl's straight start)")
         return text
 
     def to_dict(self) -> dict[str, Any]:

@@ -301,10 +301,18 @@ class InspectionPlanner:
             times.append(time.perf_counter() - t)
             iters.append(it)
             if q is None:
-                return rows, times, iters, i, f"waypoint {i}: not solved (SQP and Ipopt)", fallbacks
+                return rows, times, iters, i, self._diagnosis(i, wp, q_prev, (rail_lo, rail_hi)), fallbacks
             q_prev = q
             rows.append(q)
         return rows, times, iters, -1, "solved", fallbacks
+
+    def _diagnosis(self, i: int, target: np.ndarray, q_prev: np.ndarray, rail: tuple[float, float]) -> str:
+        """Why waypoint ``i`` has no solution: the core planner's verdict on the same constraints."""
+        opts = self.options
+        res = self.core.solve(target, q_init=q_prev, q_prev=q_prev, change_weight=opts.change_weight,
+                              max_change_rad=opts.max_change_rad, rail_bounds_m=rail)
+        reason = res.failure_reason() if not res.success else "the SQP and Ipopt did not converge"
+        return f"waypoint {i} {np.round(target, 4).tolist()}: {reason}"
 
     def _ipopt_one(self, target: np.ndarray, q_prev: np.ndarray,
                    rail_bounds_m: tuple[float, float]) -> tuple[np.ndarray | None, int]:
@@ -331,7 +339,7 @@ class InspectionPlanner:
             times.append(res.solve_time_s)
             iters.append(res.iterations)
             if not res.success:
-                return rows, times, iters, i, f"waypoint {i}: {res.violated_constraint} ({res.status})"
+                return rows, times, iters, i, f"waypoint {i} {np.round(wp, 4).tolist()}: {res.failure_reason()}"
             q_prev = res.q
             rows.append(q_prev)
         return rows, times, iters, -1, "solved"
