@@ -86,7 +86,7 @@ def run_mission(robot: HRM, pipe: Pipe, target: Any, path: str = "circle", *, si
         compensation: Gravity compensation of the execution, ``"gravity"`` or ``"off"``.
         progress: Called with one line before each step.
     """
-    from .inspection import inspect_path
+    from .inspection import inspect_path, inspection_path
 
     if path not in ("circle", "triangle"):
         raise InputError("path", path, "'circle' or 'triangle'")
@@ -95,6 +95,12 @@ def run_mission(robot: HRM, pipe: Pipe, target: Any, path: str = "circle", *, si
     folder = _output_folder(out_dir)
     tgt = pipe.target(target)
     s = pipe.project(tgt)[0]
+    try:  # the inspection path is checked before anything is planned
+        ipath = inspection_path(pipe, path, s, **shape)
+    except InputError as exc:
+        if size_m is None:
+            raise
+        raise InputError("size_m", size_m, exc.allowed) from exc
     result = DemoResult()
     t_start = time.perf_counter()
 
@@ -114,7 +120,7 @@ def run_mission(robot: HRM, pipe: Pipe, target: Any, path: str = "circle", *, si
         return _finish(result, folder, t_start, robot, pipe, tgt)
 
     say(f"planning the {path} inspection (Eq. 13) and tracking it with the QP controller")
-    insp = inspect_path(robot, pipe, path=path, s=s, q_start=cfg.q, **shape)
+    insp = inspect_path(robot, pipe, path=ipath, q_start=cfg.q)
     result.phases.append(_inspection_phase(insp))
 
     say("planning the SCA exit")

@@ -80,6 +80,10 @@ def test_mission_command_for_an_offset_target_records_what_it_ran(tmp_path, caps
     for f in out.glob("*.json"):  # strict JSON everywhere: no bare NaN or Infinity
         json.loads(f.read_text(), parse_constant=lambda c, name=f.name: pytest.fail(f"{name}: non-strict JSON {c}"))
     assert main(["mission", "--size", "-1", "--out", str(tmp_path / "bad")]) == 2
+    capsys.readouterr()
+    assert main(["mission", "--size", "0.5", "--out", str(tmp_path / "big")]) == 2  # rejected before planning
+    said = capsys.readouterr()
+    assert "size_m = 0.5 is invalid" in said.err and "planning the configuration" not in said.out + said.err
 
 
 def test_a_failed_insertion_stops_the_mission_and_says_why(robot, pipe1, tmp_path) -> None:  # type: ignore[no-untyped-def]
