@@ -381,3 +381,8 @@ def test_a_waypoint_without_solution_names_the_violated_constraint(robot, pipes)
     assert m is not None, res.error
     travel = InspectionPlanner(robot, pipe).options.rail_travel_m
     assert float(m.group(2)) > 0.1 and float(m.group(3)) == pytest.approx(q0[0] - travel, abs=1e-5)
+
+
+def test_trajectory_repr_is_a_summary():
+    traj = Trajectory(np.array([0.0, 0.5, 1.0]), np.zeros((3, 9)), ("insert", "insert", "exit"), {"kind": "mission"})
+    assert repr(traj) == "Trajectory(3 samples over 1.00 s, nq = 9, phases ['insert', 'exit'], kind 'mission')"

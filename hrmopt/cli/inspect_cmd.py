@@ -54,7 +54,8 @@ def print_inspection(r: Any, out: TextIO) -> None:
         ("waypoint error", f"max {r.waypoint_error_max_m:.2e} m"),
         ("tracking error", f"max {r.tracking_error_max_m:.2e} m, mean {r.tracking_error_mean_m:.2e} m"),
         ("min clearance", f"{r.min_clearance_m * 1e3:.2f} mm (certified over the whole motion); "
-                          f"tracker estimate {r.step_clearance_min_m * 1e3:.2f} mm"),
+                          f"the tracker's own per-step bound {r.step_clearance_min_m * 1e3:.2f} mm "
+                          f"(for information)"),
         ("joint motion", f"{r.joint_motion_rad:.3f} rad"),
     ]
     for name, value in rows:

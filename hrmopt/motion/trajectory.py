@@ -54,6 +54,12 @@ class Trajectory:
         object.__setattr__(self, "q", q)
         object.__setattr__(self, "phase", tuple(str(p) for p in self.phase))
 
+    def __repr__(self) -> str:
+        phases = list(dict.fromkeys(self.phase))  # in order of appearance
+        kind = self.meta.get("kind")
+        return (f"Trajectory({len(self.t_s)} samples over {self.duration_s:.2f} s, nq = {self.q.shape[1]}, "
+                f"phases {phases}" + (f", kind {kind!r}" if kind else "") + ")")
+
     # ------------------------------------------------------------------ basics
     @property
     def duration_s(self) -> float:
