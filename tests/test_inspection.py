@@ -386,3 +386,10 @@ def test_a_waypoint_without_solution_names_the_violated_constraint(robot, pipes)
 def test_trajectory_repr_is_a_summary():
     traj = Trajectory(np.array([0.0, 0.5, 1.0]), np.zeros((3, 9)), ("insert", "insert", "exit"), {"kind": "mission"})
     assert repr(traj) == "Trajectory(3 samples over 1.00 s, nq = 9, phases ['insert', 'exit'], kind 'mission')"
+
+
+def test_inspect_command_takes_the_path_size(capsys):
+    assert main(["inspect", "--pipe", "pipe1", "--size", "0.03"]) == 0
+    assert "circle at s = 0.650 m" in capsys.readouterr().out
+    assert main(["inspect", "--pipe", "pipe1", "--size", "0.5"]) == 2
+    assert "radius_m = 0.5 is invalid" in capsys.readouterr().err

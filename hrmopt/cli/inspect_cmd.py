@@ -15,6 +15,7 @@ def register(sub: Any) -> None:
     p.add_argument("--pipe", default="pipe1", help="built-in pipe name or pipe YAML file")
     p.add_argument("--path", choices=["circle", "triangle"], default="circle", help="inspection path")
     p.add_argument("--s", type=float, default=0.65, help="arc length of the inspected cross-section [m]")
+    p.add_argument("--size", type=float, metavar="M", help="circle radius or triangle side [m] (default 0.05 / 0.10)")
     p.add_argument("--controller", choices=["qp", "pinv"], default="qp", help="QP tracker or the paper's Eq. 8")
     p.add_argument("--json", help="write the inspection result as JSON to this file")
     p.add_argument("--plot", help="write the tracking figure (PNG) to this file")
@@ -29,7 +30,8 @@ def run(args: argparse.Namespace, out: Any) -> int:
     check_output_path(args.json, "--json")
     check_output_path(args.plot, "--plot")
     pipe = Pipe.load(args.pipe)
-    result = inspect_path(robot(args), pipe, args.path, args.s, controller=args.controller)
+    shape = {} if args.size is None else {"radius_m" if args.path == "circle" else "side_m": args.size}
+    result = inspect_path(robot(args), pipe, args.path, args.s, controller=args.controller, **shape)
     print_inspection(result, out)
     if args.json:
         result.to_json(args.json)
