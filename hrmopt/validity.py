@@ -51,7 +51,7 @@ import numpy.typing as npt
 
 from .certificate import TOLERANCE_M, Certifier, ClearanceCertificate
 from .errors import InputError, real_array
-from .fastclearance import FastClearance
+from .fastclearance import ROUNDING_M, FastClearance
 from .fastverdict import INVALID, UNDECIDED, VALID, BoundFunction, FastVerdict, run_chunked, verdict_functions
 from .pipe import Pipe
 from .robot import HRM
@@ -230,8 +230,25 @@ class StateValidator:
         return self.robot.within_limits(q) and self.clearance(q) >= 0.0
 
     def valid_batch(self, q_batch: np.ndarray) -> np.ndarray:
-        """:meth:`is_valid` of each configuration of an (N, nq) array, shape (N,) bool."""
+        """:meth:`is_valid` of each configuration of an (N, nq) array, shape (N,) bool.
+
+        Once :meth:`batch`'s C is compiled, from its values ``v``: the certifier's value ``c`` and
+        ``v`` are both lower bounds of the exact clearance ``e``, with ``c >= e - tolerance_m / 2`` (the
+        certifier refines to there) and ``v >= e - tolerance_m``. So ``v >= tolerance_m / 2`` means
+        ``c >= 0`` and ``v < -tolerance_m`` means ``c < 0``; the certifier decides the states in
+        between (with :data:`ROUNDING_M` kept on both sides). Before that, from the verdicts of
+        :meth:`fast_verdicts`. Either way the answers are the certifier's.
+        """
         qs = self._states(q_batch)
+        fast = self._clearance()
+        if fast.is_compiled:
+            inside = np.all((qs >= self.robot.q_lower - 1e-9) & (qs <= self.robot.q_upper + 1e-9), axis=1)
+            values, tol = fast.values(qs), self.certifier.tolerance_m
+            valid = inside & (values >= tol / 2.0 + ROUNDING_M)
+            band = np.flatnonzero(inside & ~valid & (values >= -tol - ROUNDING_M))
+            if len(band):
+                valid[band] = self.certifier.configuration_bounds(qs[band]).min(axis=1) >= 0.0
+            return valid
         verdicts = self.fast_verdicts(qs)
         valid = verdicts == VALID
         undecided = np.flatnonzero(verdicts == UNDECIDED)

@@ -138,7 +138,7 @@ def _near_wall(validator: StateValidator, rng: np.random.Generator, q_planned: n
 
 @pytest.mark.parametrize("name", ["pipe1", "pipe2"])
 @pytest.mark.parametrize("d_safe", [0.03, 0.0])
-def test_fast_path_gives_the_certifiers_verdict(robot, pipes, name, d_safe) -> None:
+def test_fast_path_gives_the_certifiers_verdict(robot, pipes, name, d_safe, monkeypatch) -> None:
     """Thousands of random and near-wall states: is_valid / valid_batch equal the certifier's sign."""
     pipe = pipes[name]
     validator = StateValidator(robot, pipe, d_safe=d_safe)
@@ -153,8 +153,13 @@ def test_fast_path_gives_the_certifiers_verdict(robot, pipes, name, d_safe) -> N
     assert all(c >= 20 for c in counts.values()), counts  # every verdict is exercised
     assert np.all(exact[verdicts == 1.0]) and not np.any(exact[verdicts <= -1.0])  # each verdict is sound
     assert np.mean(verdicts[:4000] == 0.0) < 0.01  # away from the boundary the certifier is rarely needed
+    assert validator.wait_compiled(300.0)  # valid_batch from batch's C values, the band left to the certifier
     np.testing.assert_array_equal(validator.valid_batch(qs), exact)
+    values, tol = validator.batch(qs), validator.certifier.tolerance_m
+    assert np.sum((values < tol / 2 + 1e-9) & (values >= -tol - 1e-9)) >= 20  # the band is exercised
     assert [validator.is_valid(q) for q in qs.tolist()] == exact.tolist()
+    monkeypatch.setattr(type(validator._clearance().native), "is_compiled", property(lambda self: False))
+    np.testing.assert_array_equal(validator.valid_batch(qs), exact)  # before batch's C: from the verdicts
 
 
 def test_compiled_and_interpreted_fast_paths_agree(robot, pipe1, validator, q_planned) -> None:
