@@ -86,38 +86,21 @@ def run_mission(robot: HRM, pipe: Pipe, target: Any, path: str = "circle", *, si
         compensation: Gravity compensation of the execution, ``"gravity"`` or ``"off"``.
         progress: Called with one line before each step.
     """
-    from .inspection import inspect_path, inspection_path
+    from .inspection import inspect_path
 
-    if path not in ("circle", "triangle"):
-        raise InputError("path", path, "'circle' or 'triangle'")
-    shape: dict[str, Any] = {} if size_m is None else {"radius_m" if path == "circle" else "side_m": float(size_m)}
     say = progress if progress is not None else (lambda line: None)
     folder = _output_folder(out_dir)
     tgt = pipe.target(target)
     s = pipe.project(tgt)[0]
-    try:  # the inspection path is checked before anything is planned
-        ipath = inspection_path(pipe, path, s, **shape)
-    except InputError as exc:
-        if size_m is None:
-            raise
-        raise InputError("size_m", size_m, exc.allowed) from exc
+    ipath = _inspection_path(pipe, path, s, size_m)  # checked before anything is planned
     result = DemoResult()
     t_start = time.perf_counter()
 
     say(f"planning the configuration for {pipe.name} at s = {s:.3f} m and the SCA insertion")
-    plan = plan_insertion(robot, pipe, tgt)
-    cfg = plan.configuration
-    result.phases.append(PhaseSummary("configuration", cfg.solve_time_s, 0.0, cfg.min_clearance_m, cfg.tip_error_m,
-                                      cfg.success, cfg.status))
-    if plan.insertion is None or plan.insertion.report is None:
-        say(f"configuration planning failed: {cfg.failure_reason()}")
+    inserted = _insertion_phases(robot, pipe, tgt, result, folder, say)
+    if inserted is None:  # nothing is planned from a failed configuration or a colliding insertion
         return _finish(result, folder, t_start, robot, pipe, tgt)
-    ins = plan.insertion
-    result.phases.append(_crawl_phase("insertion", ins, has_target=True))
-    if not ins.success:  # nothing is planned from a colliding insertion
-        say(f"insertion failed: {ins.failure_reason()}; the mission stops here")
-        result.files += _write_json(folder, cfg, ins, None, None, None)
-        return _finish(result, folder, t_start, robot, pipe, tgt)
+    cfg, ins = inserted
 
     say(f"planning the {path} inspection (Eq. 13) and tracking it with the QP controller")
     insp = inspect_path(robot, pipe, path=ipath, q_start=cfg.q)
@@ -137,6 +120,39 @@ def run_mission(robot: HRM, pipe: Pipe, target: Any, path: str = "circle", *, si
     if viewer:
         result.files.append(_write_viewer(folder, robot, pipe, mission, f"{pipe.name}, s = {s:.3f} m, {path}"))
     return _finish(result, folder, t_start, robot, pipe, tgt)
+
+
+def _insertion_phases(robot: HRM, pipe: Pipe, tgt: np.ndarray, result: DemoResult, folder: Path,
+                      say: Callable[[str], None]) -> tuple[Any, CrawlResult] | None:
+    """Plan the configuration and its verified insertion, adding their rows; None if either failed."""
+    plan = plan_insertion(robot, pipe, tgt)
+    cfg = plan.configuration
+    result.phases.append(PhaseSummary("configuration", cfg.solve_time_s, 0.0, cfg.min_clearance_m, cfg.tip_error_m,
+                                      cfg.success, cfg.status))
+    if plan.insertion is None or plan.insertion.report is None:
+        say(f"configuration planning failed: {cfg.failure_reason()}")
+        return None
+    ins = plan.insertion
+    result.phases.append(_crawl_phase("insertion", ins, has_target=True))
+    if not ins.success:
+        say(f"insertion failed: {ins.failure_reason()}; the mission stops here")
+        result.files += _write_json(folder, cfg, ins, None, None, None)
+        return None
+    return cfg, ins
+
+
+def _inspection_path(pipe: Pipe, path: str, s: float, size_m: float | None) -> Any:
+    """The mission's inspection path (an :class:`~hrmopt.inspection.InspectionPath`); InputError naming ``size_m``."""
+    from .inspection import inspection_path
+
+    if path not in ("circle", "triangle"):
+        raise InputError("path", path, "'circle' or 'triangle'")
+    if size_m is None:
+        return inspection_path(pipe, path, s)
+    try:
+        return inspection_path(pipe, path, s, **{"radius_m" if path == "circle" else "side_m": float(size_m)})
+    except InputError as exc:
+        raise InputError("size_m", size_m, exc.allowed) from exc
 
 
 def _write_viewer(folder: Path, robot: HRM, pipe: Pipe, mission: Trajectory, title: str) -> Path:

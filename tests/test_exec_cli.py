@@ -227,7 +227,8 @@ def test_exec_runs_a_recorded_10_joint_robot_on_emulated_hardware_fitted_to_it(t
     assert run_exec(path, emulate=True, log_path=tmp_path / "x.jsonl", time_scale=4.0, out=io.StringIO(), err=err,
                     robot_path=str(other)) == EXIT_INPUT
     line = _one_error_line(err)
-    assert "the robot the trajectory was made for (ten, 10 joints; yours differs in name: 'hrm' (given) vs 'ten')" in line
+    assert ("the robot the trajectory was made for (ten, 10 joints; yours differs in its joint count (8), "
+            "and first in name: 'hrm' (given) vs 'ten')") in line
     assert not (tmp_path / "x.jsonl").exists()
     # a differing --link-radius is refused too (it would change the capsules the certificate checks)
     err = io.StringIO()

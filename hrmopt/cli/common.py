@@ -94,7 +94,7 @@ def recorded_robot_and_pipe(traj: Any, robot_arg: str | None, pipe_arg: str | No
         if robot is not None and description_to_dict(robot.description) != description_to_dict(made_by.description):
             diff = first_difference(description_to_dict(robot.description), description_to_dict(made_by.description))
             if robot.n_joints != made_by.n_joints:
-                diff = f"its joint count ({robot.n_joints}) and more"
+                diff = f"its joint count ({robot.n_joints}), and first in {diff}"
             raise InputError("--robot", robot_arg, f"the robot the trajectory was made for ({made_by.description.name}, "
                              f"{made_by.n_joints} joints; yours differs in {diff}); omit --robot")
         if robot is None and link_radius_m is not None and link_radius_m != made_by.link_radius_m:

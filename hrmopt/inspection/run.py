@@ -167,24 +167,14 @@ def inspect_path(
     ipath = path if isinstance(path, InspectionPath) else inspection_path(pipe, path, s, **path_options)
     popts = planning if planning is not None else InspectionOptions()
     topts = tracking if tracking is not None else TrackerOptions()
-    start_error = ""
-    if q_start is None:
-        start = start_result(robot, pipe, ipath.start)
-        q0 = np.clip(start.q, robot.q_lower, robot.q_upper) if np.all(np.isfinite(start.q)) else robot.q_straight()
-        if not start.success:  # a failed result, not an error: no waypoint is planned or executed
-            start_error = f"start: no insertion configuration reaches the path's start ({start.failure_reason()})"
-    else:
-        q0 = robot.check_configuration(q_start)
+    q0, start_error = _start(robot, pipe, ipath, q_start)
     planner = InspectionPlanner(robot, pipe, popts)
     topts = TrackerOptions(**{**topts.__dict__, "controller": controller, "rail_free": popts.rail_travel_m > 0,
                               "rail_bounds_m": planner.rail_bounds(q0)})  # the same rail range as the plan
     topts.validate()
     plan = unplanned(planner, ipath.points, q0, start_error) if start_error else planner.plan(ipath, q0)
     tracker = Tracker(robot, pipe, topts)
-    tip_path_m = np.vstack([robot.tip_position(q0), ipath.points])
-    n_steps = float(np.linalg.norm(np.diff(tip_path_m, axis=0), axis=1).sum()) / speed_m_s / topts.dt_s
-    if n_steps > _TRACKING_STEPS_ANNOUNCED:
-        log.info("tracking: %d waypoints, about %d control steps", len(ipath.points), n_steps)
+    _announce(robot, ipath, q0, speed_m_s, topts.dt_s)
     error = start_error or ("" if plan.success else f"plan: {plan.status}")
     n_ok = len(ipath.points) if plan.success else max(plan.failed_index, 0)
     try:
@@ -194,6 +184,25 @@ def inspect_path(
         # What was executed up to the failed step (the result ends where execution stopped).
         run = exc.partial if exc.partial is not None else track(tracker, q0, ipath.points[:0], plan.q[:0], speed_m_s)
     return _assemble(robot, pipe, ipath, plan, run, tracker, error, waypoint_tolerance_m, hardware_margin)
+
+
+def _start(robot: HRM, pipe: Pipe, ipath: InspectionPath, q_start: np.ndarray | None) -> tuple[np.ndarray, str]:
+    """The start configuration, and why there is none ("" if there is): then nothing is planned or executed."""
+    if q_start is not None:
+        return robot.check_configuration(q_start), ""
+    start = start_result(robot, pipe, ipath.start)
+    q0 = np.clip(start.q, robot.q_lower, robot.q_upper) if np.all(np.isfinite(start.q)) else robot.q_straight()
+    if start.success:
+        return q0, ""
+    return q0, f"start: no insertion configuration reaches the path's start ({start.failure_reason()})"
+
+
+def _announce(robot: HRM, ipath: InspectionPath, q0: np.ndarray, speed_m_s: float, dt_s: float) -> None:
+    """Log the tracking's size when it is long enough to be noticed."""
+    tip_path_m = np.vstack([robot.tip_position(q0), ipath.points])
+    n_steps = float(np.linalg.norm(np.diff(tip_path_m, axis=0), axis=1).sum()) / speed_m_s / dt_s
+    if n_steps > _TRACKING_STEPS_ANNOUNCED:
+        log.info("tracking: %d waypoints, about %d control steps", len(ipath.points), n_steps)
 
 
 def _assemble(robot: HRM, pipe: Pipe, ipath: InspectionPath, plan: InspectionPlan, run: TrackingRun,
