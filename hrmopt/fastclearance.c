@@ -134,8 +134,10 @@ static double fc_refine_link(const double* a, const double* b, double length, do
   return lower;
 }
 
-/* One configuration: its value; *refined = 1 where a link had to be bisected. */
-static void fc_state(const double* q, int prune, double* value, unsigned char* refined) {
+/* One configuration: its value; *refined = 1 where a link had to be bisected. With sign_only, a
+ * configuration whose smallest evaluated clearance is below -tolerance (invalid whatever the rest)
+ * gets that upper bound instead of its value (for StateValidator.valid_batch). */
+static void fc_state(const double* q, int prune, int sign_only, double* value, unsigned char* refined) {
   const double* arg[FC_SZ_ARG + 1];
   double* res[FC_SZ_RES + 1];
   casadi_int iw[FC_SZ_IW + 1];
@@ -160,6 +162,11 @@ static void fc_state(const double* q, int prune, double* value, unsigned char* r
     m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), FC_COARSE, m2, hints[l], prune);
     lower[l] = fc_link_lower(m2, fc_length[l] / FC_COARSE, &upper, &lipschitz);
     v_up = fc_min(v_up, upper);
+  }
+  if (sign_only && v_up < -fc_tolerance - 1e-9) { /* the exact value is <= v_up: invalid */
+    *value = v_up;
+    *refined = 0;
+    return;
   }
   double tight = joints, best = v_up; /* best: the smallest clearance of an evaluated point */
   int n_loose = 0;
@@ -196,12 +203,13 @@ static void fc_state(const double* q, int prune, double* value, unsigned char* r
   }
 }
 
-/* Values of n configurations (row-major n x FC_NQ); returns how many needed a bisection (refined). */
-CASADI_SYMBOL_EXPORT long long FC_DRIVER(const double* qs, long long n, int prune, double* values,
-                                         unsigned char* refined) {
+/* Values of n configurations (row-major n x FC_NQ); returns how many needed a bisection (refined).
+ * sign_only: see fc_state. */
+CASADI_SYMBOL_EXPORT long long FC_DRIVER(const double* qs, long long n, int prune, int sign_only,
+                                         double* values, unsigned char* refined) {
   long long count = 0;
   for (long long i = 0; i < n; ++i) {
-    fc_state(qs + i * FC_NQ, prune, values + i, refined + i);
+    fc_state(qs + i * FC_NQ, prune, sign_only, values + i, refined + i);
     count += refined[i];
   }
   return count;

@@ -258,6 +258,15 @@ class FastClearance:
             raise InputError("Q", np.shape(qs), f"shape (N, {nq})")
         return arr
 
+    def sign_values(self, qs: np.ndarray) -> np.ndarray:
+        """:meth:`values`, except that a configuration with an evaluated point below ``-tolerance_m``
+        (invalid whatever the rest) gets that point's clearance, an upper bound of its value, and no
+        refinement. For callers that need only the sign (:meth:`hrmopt.validity.StateValidator.valid_batch`)."""
+        qs = self._rows(qs)
+        if not self.native.is_compiled:
+            return self.certifier.configuration_bounds(qs).min(axis=1)
+        return self.native.function(qs, True, True)[0]
+
     def refined(self, qs: np.ndarray) -> np.ndarray:
         """Which configurations of a finite (N, nq) array needed the branch and bound (module docstring)."""
         qs = self._rows(qs)
@@ -295,11 +304,12 @@ class _Driver:
         except (OSError, AttributeError) as exc:  # CompiledLater then keeps the fallback
             raise RuntimeError(f"cannot load {name} from {library}: {exc}") from exc
         self._fn.restype = ctypes.c_longlong
-        self._fn.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+        self._fn.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
+                             ctypes.c_void_p]
 
-    def __call__(self, qs: np.ndarray, prune: bool) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, qs: np.ndarray, prune: bool, sign_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
         values, refined = np.empty(len(qs)), np.zeros(len(qs), dtype=np.uint8)
-        self._fn(qs.ctypes.data, len(qs), int(prune), values.ctypes.data, refined.ctypes.data)
+        self._fn(qs.ctypes.data, len(qs), int(prune), int(sign_only), values.ctypes.data, refined.ctypes.data)
         return values, refined
 
 

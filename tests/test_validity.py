@@ -229,6 +229,9 @@ def test_batch_is_the_certifiers_value_within_tolerance(robot, pipes, name, d_sa
     tol = validator.certifier.tolerance_m
     assert np.all(values >= certifier - tol - 1e-9), (certifier - values).max()
     assert (certifier - values).max() > 0.5 * tol  # the fine stage's sag is used, not hidden by the check
+    signs = validator._clearance().sign_values(qs)  # valid_batch's: the value, or an upper bound below -tol
+    same = signs == values
+    assert np.all(same | ((signs < -tol) & (values <= signs))) and (~same).sum() > 50
     refined = validator._clearance().refined(qs)  # links through the wall: the branch and bound in C
     assert refined.mean() > (0.3 if d_safe == 0.0 else 0.002), refined.mean()
     exact = _dense_exact(validator, qs)
