@@ -24,6 +24,7 @@ from collections.abc import Callable
 import numpy as np
 import proxsuite
 
+from certificate import median_s  # benchmarks/ is on sys.path when run as a script
 from hrmopt import HRM, Pipe
 from hrmopt.configuration import ConfigurationPlanner
 
@@ -31,13 +32,8 @@ TARGET = {"s": 0.65}
 
 
 def median_us(fn: Callable[[], object], repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e6
+    """Median wall time of ``fn()`` after one warm-up [us] (``certificate.median_s``)."""
+    return median_s(fn, repeats) * 1e6
 
 
 def sqp_problem(planner: ConfigurationPlanner) -> tuple:

@@ -244,7 +244,6 @@ class CompiledLater:
         self._compiled: Any = None
         self._unusable = False
         self._lock = threading.Lock()
-        self.fallback = fallback
         self.build = _build_for(name or interpreted.name(), source, suffix, fallback)
         self.library = self.build.library
 
@@ -274,7 +273,7 @@ class CompiledLater:
             if self._probe and not _probe_matches(fn, self.interpreted):
                 raise RuntimeError("its outputs differ from the interpreted function's")
         except RuntimeError as exc:
-            log.warning("not using %s (%s); keeping %s", self.library, exc, self.fallback)
+            log.warning("not using %s (%s); keeping %s", self.library, exc, self.build.fallback)
             return None
         log.debug("loaded %s", self.library)
         return fn

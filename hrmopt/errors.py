@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 
 class HrmoptError(Exception):
     """Base class of every exception raised by hrmopt."""
@@ -104,8 +106,6 @@ def real_array(field: str, value: Any, allowed: str, error: type[InputError] = I
     of failing (or warning and dropping the imaginary part) deep inside numpy. The shape and
     finiteness are the caller's to check. ``shown`` replaces ``value`` in the message (for big inputs).
     """
-    import numpy as np  # the models' numerics; this module stays importable without them
-
     try:
         raw = np.asarray(value)
         if raw.dtype.kind not in "biuf":  # bool, integers, floats (not complex, strings, objects)

@@ -8,13 +8,14 @@
  *   FC_DRIVER                                 the name of the exported entry point
  *   fc_radius, fc_offset, fc_dsafe, fc_kappa  R, the capsule offset r + tol_mesh, D_safe [m], the curvature
  *                                             bound of the certificate [1/m]
- *   fc_tolerance                              the certifier's tolerance_m [m]
+ *   fc_tolerance, fc_rounding                 the certifier's tolerance_m, the rounding margin ROUNDING_M [m]
  *   fc_length[FC_NL], fc_fine[FC_NL]          link lengths [m] and fine parts per link
  *   fc_kind[FC_NPIECE], fc_piece[FC_NPIECE][12]  the extended centerline: 0 line (p0, t, lo, hi),
  *                                             1 arc (C, e1 = -d, e2 = t0, R_b, cos phi, sin phi)
  *
- * The values are those of the two stages described in fastclearance.py, with the same formulas.
- * What C adds is pruning: the largest squared centerline distance over a link's points is
+ * The values are those of the two stages described in fastclearance.py, with the same formulas,
+ * and of the certifier's branch and bound for links through the wall. What C adds is pruning: the
+ * largest squared centerline distance over a link's points is
  * max_k min_i d2_i(p_k), and one piece's d2_i(p) is an upper bound of min_i d2_i(p). A point whose
  * value on the piece closest to its neighbour is not above the running maximum cannot raise it, so
  * only points that might are evaluated against every piece. The maximum found is exact (the same
@@ -66,22 +67,26 @@ static double fc_link_max_d2(const double* a, const double* b, int parts, double
   return m2;
 }
 
+static double fc_min(double a, double b) { return a < b ? a : b; }
+static double fc_max(double a, double b) { return a > b ? a : b; }
+
+/* Capsule clearance R - offset - d [m] of a point at squared centerline distance d2. */
+static double fc_capsule(double d2) { return fc_radius - fc_offset - sqrt(fc_max(d2, 0.0)); }
+
 /* The certified lower bound of a link's clearance from its largest squared distance m2 over points
  * h apart: kappa h^2 / 8 below the upper bound where the curvature bound holds, else h / 2. */
 static double fc_link_lower(double m2, double h, double* upper, int* lipschitz) {
-  double u = fc_radius - fc_offset - sqrt(m2 > 0.0 ? m2 : 0.0);
+  double u = fc_capsule(m2);
   int usable = u - h / 2.0 >= -fc_offset;
   *upper = u;
   *lipschitz = !usable;
   return usable ? u - fc_kappa * h * h / 8.0 : u - h / 2.0;
 }
 
-static double fc_min(double a, double b) { return a < b ? a : b; }
-
-/* The certifier's bound of a piece h long with clearances a, b at its ends (certificate._best_bound):
+/* The certifier's bound of a span h long with clearances a, b at its ends (certificate._best_bound):
  * the 1-Lipschitz bound, or the curvature bound (g'' >= -kappa h^2) where it holds and is tighter. */
-static double fc_piece_bound(double a, double b, double h) {
-  double ends = a < b ? a : b;
+static double fc_span_bound(double a, double b, double h) {
+  double ends = fc_min(a, b);
   double lip = ends, u = (a - b + h) / (2.0 * h);
   if (h > 0.0 && u > 0.0 && u < 1.0) lip = a - h * u;
   double c = fc_kappa * h * h / 2.0, chord = ends;
@@ -92,22 +97,22 @@ static double fc_piece_bound(double a, double b, double h) {
   return (ends - h / 2.0 >= -fc_offset && chord > lip) ? chord : lip;
 }
 
-/* Clearance R - offset - d of the point a + t (b - a) of a link axis. */
+/* Capsule clearance of the point a + t (b - a) of a link axis. */
 static double fc_axis_value(const double* a, const double* b, double t, int* hint) {
   double p[3] = {a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])};
-  double d2 = fc_exact_d2(p, hint);
-  return fc_radius - fc_offset - sqrt(d2 > 0.0 ? d2 : 0.0);
+  return fc_capsule(fc_exact_d2(p, hint));
 }
 
-typedef struct { double t0, t1, g0, g1; int depth; } fc_piece_t;
+/* A span [t0, t1] of a link axis (fractions of its length), its end clearances and bisection depth. */
+typedef struct { double t0, t1, g0, g1; int depth; } fc_span_t;
 
 /* The certifier's branch and bound on one link (Certifier.element_bounds): split in 8, then in 4,
- * every piece whose bound is below *best - tolerance / 2, at most FC_MAX_DEPTH times; *best, the
+ * every span whose bound is below *best - tolerance / 2, at most FC_MAX_DEPTH times; *best, the
  * smallest evaluated clearance of the configuration, falls with every new point. The link's
- * certified lower bound: the smallest bound of the pieces kept. */
+ * certified lower bound: the smallest bound of the spans kept. */
 static double fc_refine_link(const double* a, const double* b, double length, double g0, double g1,
                              double* best, int hint) {
-  fc_piece_t stack[8 + 3 * FC_MAX_DEPTH];
+  fc_span_t stack[8 + 3 * FC_MAX_DEPTH];
   int top = 0;
   double lower = HUGE_VAL, g[9];
   g[0] = g0;
@@ -116,10 +121,10 @@ static double fc_refine_link(const double* a, const double* b, double length, do
     g[k] = fc_axis_value(a, b, k / 8.0, &hint);
     if (g[k] < *best) *best = g[k];
   }
-  for (int k = 7; k >= 0; --k) stack[top++] = (fc_piece_t){k / 8.0, (k + 1) / 8.0, g[k], g[k + 1], 1};
+  for (int k = 7; k >= 0; --k) stack[top++] = (fc_span_t){k / 8.0, (k + 1) / 8.0, g[k], g[k + 1], 1};
   while (top > 0) {
-    fc_piece_t s = stack[--top];
-    double bound = fc_piece_bound(s.g0, s.g1, length * (s.t1 - s.t0));
+    fc_span_t s = stack[--top];
+    double bound = fc_span_bound(s.g0, s.g1, length * (s.t1 - s.t0));
     if (!(bound < *best - 0.5 * fc_tolerance) || s.depth == FC_MAX_DEPTH) {
       if (bound < lower) lower = bound;
       continue;
@@ -129,7 +134,8 @@ static double fc_refine_link(const double* a, const double* b, double length, do
       h[k] = fc_axis_value(a, b, s.t0 + k * dt, &hint);
       if (h[k] < *best) *best = h[k];
     }
-    for (int k = 3; k >= 0; --k) stack[top++] = (fc_piece_t){s.t0 + k * dt, s.t0 + (k + 1) * dt, h[k], h[k + 1], s.depth + 1};
+    for (int k = 3; k >= 0; --k)
+      stack[top++] = (fc_span_t){s.t0 + k * dt, s.t0 + (k + 1) * dt, h[k], h[k + 1], s.depth + 1};
   }
   return lower;
 }
@@ -153,17 +159,16 @@ static void fc_state(const double* q, int prune, int sign_only, double* value, u
     hints[j] = hint;
   }
   double m2_joints = d2[1]; /* joint centres P_2 .. P_(n+1): exact there */
-  for (int j = 2; j <= FC_NL; ++j) m2_joints = m2_joints > d2[j] ? m2_joints : d2[j];
-  double joints = fc_radius - fc_dsafe - sqrt(m2_joints > 0.0 ? m2_joints : 0.0);
+  for (int j = 2; j <= FC_NL; ++j) m2_joints = fc_max(m2_joints, d2[j]);
+  double joints = fc_radius - fc_dsafe - sqrt(fc_max(m2_joints, 0.0));
   double v_up = joints, upper;
   int lipschitz;
   for (int l = 0; l < FC_NL; ++l) { /* the coarse stage */
-    double m2 = d2[l] > d2[l + 1] ? d2[l] : d2[l + 1];
-    m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), FC_COARSE, m2, hints[l], prune);
+    double m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), FC_COARSE, fc_max(d2[l], d2[l + 1]), hints[l], prune);
     lower[l] = fc_link_lower(m2, fc_length[l] / FC_COARSE, &upper, &lipschitz);
     v_up = fc_min(v_up, upper);
   }
-  if (sign_only && v_up < -fc_tolerance - 1e-9) { /* the exact value is <= v_up: invalid */
+  if (sign_only && v_up < -fc_tolerance - fc_rounding) { /* the exact value is <= v_up: invalid */
     *value = v_up;
     *refined = 0;
     return;
@@ -176,8 +181,8 @@ static void fc_state(const double* q, int prune, int sign_only, double* value, u
       tight = fc_min(tight, lower[l]);
       continue;
     }
-    double m2 = d2[l] > d2[l + 1] ? d2[l] : d2[l + 1]; /* the fine stage */
-    m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), fc_fine[l], m2, hints[l], prune);
+    double m2 = fc_link_max_d2(ends + 3 * l, ends + 3 * (l + 1), fc_fine[l], fc_max(d2[l], d2[l + 1]), hints[l],
+                               prune); /* the fine stage */
     double fine = fc_link_lower(m2, fc_length[l] / fc_fine[l], &upper, &lipschitz);
     best = fc_min(best, upper);
     if (lipschitz) {
@@ -196,9 +201,8 @@ static void fc_state(const double* q, int prune, int sign_only, double* value, u
       continue;
     }
     const double *a = ends + 3 * l, *b = ends + 3 * (l + 1);
-    double ga = fc_radius - fc_offset - sqrt(d2[l] > 0.0 ? d2[l] : 0.0);
-    double gb = fc_radius - fc_offset - sqrt(d2[l + 1] > 0.0 ? d2[l + 1] : 0.0);
-    *value = fc_min(*value, fc_refine_link(a, b, fc_length[l], ga, gb, &best, hints[l]));
+    *value = fc_min(*value, fc_refine_link(a, b, fc_length[l], fc_capsule(d2[l]), fc_capsule(d2[l + 1]), &best,
+                                           hints[l]));
     *refined = 1;
   }
 }

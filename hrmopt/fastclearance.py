@@ -231,16 +231,18 @@ class FastClearance:
                 centre, e1, e2, rb, (cmax, smax) = data
                 rows.append([*centre, *e1, *e2, rb, cmax, smax])
         sizes = {"FC_NQ": ends.nnz_in(0), "FC_NL": len(self.links.lengths_m), "FC_NPIECE": len(pieces),
-                 "FC_COARSE": COARSE_PARTS, "FC_MAX_DEPTH": self.certifier.max_depth, "FC_ENDS": ends.name(), "FC_DRIVER": driver, "FC_SZ_ARG": ends.sz_arg(),
-                 "FC_SZ_RES": ends.sz_res(), "FC_SZ_IW": ends.sz_iw(), "FC_SZ_W": ends.sz_w()}
+                 "FC_COARSE": COARSE_PARTS, "FC_MAX_DEPTH": self.certifier.max_depth, "FC_ENDS": ends.name(),
+                 "FC_DRIVER": driver, "FC_SZ_ARG": ends.sz_arg(), "FC_SZ_RES": ends.sz_res(), "FC_SZ_IW": ends.sz_iw(),
+                 "FC_SZ_W": ends.sz_w()}
         scalars = {"fc_radius": self.certifier.pipe.radius_m, "fc_offset": self.links.offset_m,
                    "fc_dsafe": self.d_safe, "fc_kappa": self.certifier.kappa_per_m,
-                   "fc_tolerance": self.certifier.tolerance_m}
+                   "fc_tolerance": self.certifier.tolerance_m, "fc_rounding": ROUNDING_M}
         lines = [f"#define {key} {value}" for key, value in sizes.items()]
         lines += [f"static const double {key} = {_c_double(value)};" for key, value in scalars.items()]
         lines.append(f"static const double fc_length[FC_NL] = {{{', '.join(map(_c_double, self.links.lengths_m))}}};")
         lines.append(f"static const int fc_fine[FC_NL] = {{{', '.join(map(str, self.links.fine_parts))}}};")
-        lines.append(f"static const int fc_kind[FC_NPIECE] = {{{', '.join('0' if k == 'line' else '1' for k, _ in pieces)}}};")
+        kinds = ", ".join("0" if kind == "line" else "1" for kind, _ in pieces)
+        lines.append(f"static const int fc_kind[FC_NPIECE] = {{{kinds}}};")
         lines.append("static const double fc_piece[FC_NPIECE][12] = {"
                      + ", ".join("{" + ", ".join(map(_c_double, row)) + "}" for row in rows) + "};")
         return gen.dump() + "\n" + "\n".join(lines) + "\n" + DRIVER_SOURCE.read_text()
@@ -250,40 +252,33 @@ class FastClearance:
         """True once the C is loaded (before that :meth:`values` asks the certifier)."""
         return self.native.is_compiled
 
-    def _rows(self, qs: np.ndarray) -> np.ndarray:
-        """``qs`` as a C-contiguous float (N, nq) array (the C reads N * nq numbers)."""
-        arr = np.ascontiguousarray(qs, dtype=float)
-        nq = self.certifier.robot.nq
-        if arr.ndim != 2 or arr.shape[1] != nq:
-            raise InputError("Q", np.shape(qs), f"shape (N, {nq})")
-        return arr
-
-    def sign_values(self, qs: np.ndarray) -> np.ndarray:
-        """:meth:`values`, except that a configuration with an evaluated point below ``-tolerance_m``
-        (invalid whatever the rest) gets that point's clearance, an upper bound of its value, and no
-        refinement. For callers that need only the sign (:meth:`hrmopt.validity.StateValidator.valid_batch`)."""
-        qs = self._rows(qs)
-        if not self.native.is_compiled:
-            return self.certifier.configuration_bounds(qs).min(axis=1)
-        return self.native.function(qs, True, True)[0]
-
-    def refined(self, qs: np.ndarray) -> np.ndarray:
-        """Which configurations of a finite (N, nq) array needed the branch and bound (module docstring)."""
-        qs = self._rows(qs)
-        if not self.native.is_compiled:
-            return np.zeros(len(qs), dtype=bool)
-        return self.native.function(qs, True)[1].astype(bool)
-
     def values(self, qs: np.ndarray, prune: bool = True) -> np.ndarray:
         """Certified signed clearance of each configuration of a finite (N, nq) array [m], shape (N,).
 
         ``prune=False`` evaluates every point against every centerline piece (the same values;
         for tests). Until the C is loaded, the certifier computes the values.
         """
-        qs = self._rows(qs)
+        return self._run(qs, prune, sign_only=False)[0]
+
+    def sign_values(self, qs: np.ndarray) -> np.ndarray:
+        """:meth:`values`, except that a configuration with an evaluated point below ``-tolerance_m``
+        (invalid whatever the rest) gets that point's clearance, an upper bound of its value, and no
+        refinement. For callers that need only the sign (:meth:`hrmopt.validity.StateValidator.valid_batch`)."""
+        return self._run(qs, True, sign_only=True)[0]
+
+    def refined(self, qs: np.ndarray) -> np.ndarray:
+        """Which configurations of a finite (N, nq) array needed the branch and bound (module docstring)."""
+        return self._run(qs, True, sign_only=False)[1].astype(bool)
+
+    def _run(self, qs: np.ndarray, prune: bool, sign_only: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(values, refined flags) from the C, or from the certifier (no flags) until it is loaded."""
+        arr = np.ascontiguousarray(qs, dtype=float)  # the C reads N * nq numbers: check the shape first
+        nq = self.certifier.robot.nq
+        if arr.ndim != 2 or arr.shape[1] != nq:
+            raise InputError("Q", np.shape(qs), f"shape (N, {nq})")
         if not self.native.is_compiled:
-            return self.certifier.configuration_bounds(qs).min(axis=1)
-        return self.native.function(qs, prune)[0]
+            return self.certifier.configuration_bounds(arr).min(axis=1), np.zeros(len(arr), dtype=np.uint8)
+        return self.native.function(arr, prune, sign_only)
 
 
 def _c_double(value: float) -> str:
@@ -295,7 +290,7 @@ def _c_double(value: float) -> str:
 
 
 class _Driver:
-    """The loaded ``FC_DRIVER`` of ``fastclearance.c``: ``(qs, prune) -> (values, refined flags)``."""
+    """The loaded ``FC_DRIVER`` of ``fastclearance.c``: ``(qs, prune, sign_only) -> (values, refined flags)``."""
 
     def __init__(self, library: Path, name: str) -> None:
         try:
@@ -307,7 +302,7 @@ class _Driver:
         self._fn.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
                              ctypes.c_void_p]
 
-    def __call__(self, qs: np.ndarray, prune: bool, sign_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, qs: np.ndarray, prune: bool, sign_only: bool) -> tuple[np.ndarray, np.ndarray]:
         values, refined = np.empty(len(qs)), np.zeros(len(qs), dtype=np.uint8)
         self._fn(qs.ctypes.data, len(qs), int(prune), int(sign_only), values.ctypes.data, refined.ctypes.data)
         return values, refined

@@ -412,6 +412,10 @@ class HRM:
         """True if ``q`` is inside the joint and rail limits (up to ``tol``)."""
         return bool(np.all(q >= self.q_lower - tol) and np.all(q <= self.q_upper + tol))
 
+    def rows_within_limits(self, q_batch: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """:meth:`within_limits` of each row of an (N, nq) array, shape (N,) bool."""
+        return np.all((q_batch >= self.q_lower - tol) & (q_batch <= self.q_upper + tol), axis=1)
+
     # ------------------------------------------------------------- kinematics
     def forward(self, q: np.ndarray) -> None:
         """Run Pinocchio forward kinematics and frame placements into ``self.data``."""

@@ -242,7 +242,7 @@ class StateValidator:
         qs = self._states(q_batch)
         fast = self._clearance()
         if fast.is_compiled:
-            inside = np.all((qs >= self.robot.q_lower - 1e-9) & (qs <= self.robot.q_upper + 1e-9), axis=1)
+            inside = self.robot.rows_within_limits(qs)
             values, tol = fast.sign_values(qs), self.certifier.tolerance_m
             valid = inside & (values >= tol / 2.0 + ROUNDING_M)
             band = np.flatnonzero(inside & ~valid & (values >= -tol - ROUNDING_M))

@@ -290,7 +290,7 @@ def test_batch_on_other_pipes_and_robots(shape, d_safe) -> None:
     assert np.all(values <= _dense_exact(validator, qs) + 1e-9)
     assert (values > 0.0).sum() > 150  # near the axis: many valid states, not only failures
     raw = validator._clearance().native.function
-    pruned, exhaustive = raw(qs, True), raw(qs, False)  # the C's own outputs: values and refined flags
+    pruned, exhaustive = raw(qs, True, False), raw(qs, False, False)  # the C's own outputs: values, refined flags
     np.testing.assert_array_equal(pruned[0], exhaustive[0])
     np.testing.assert_array_equal(pruned[1], exhaustive[1])
     if d_safe == 0.0:  # the capsules hold the minimum: their fine sag and the branch and bound are used

@@ -79,18 +79,16 @@ class ConfigurationResult:
             return f"the solver did not converge ({self.status})"
         unit = {"joint_limits": " rad", "joint_change": " rad", "tip_axis": " (cosine)"}.get(name, " m")
         text = f"{name} violated by {self.violation:.3g}{unit}"
-        rail = self.robot.get("rail", {}) if isinstance(self.robot, dict) else {}
-        lower, upper = self.rail_bounds_m
-        upper = rail.get("upper_m") if upper != upper else upper  # results made before rail_bounds_m existed
         if name not in ("tip_position", "tube") or not np.isfinite(self.q[0]):
             return text
+        lower, upper = self.rail_bounds_m  # (nan: no remark)
         given_lower, given_upper = self.rail_bounds_given
-        if upper is not None and self.q[0] >= float(upper) - 1e-6:
+        if self.q[0] >= upper - 1e-6:
             if given_upper:
-                return text + (f": the rail is at the upper bound given to this solve ({float(upper):g} m) and the "
+                return text + (f": the rail is at the upper bound given to this solve ({upper:g} m) and the "
                                f"target is beyond the arm's reach from there")
-            return text + f": the rail is at its limit ({float(upper):g} m) and the target is beyond the arm's reach"
-        if lower == lower and self.q[0] <= lower + 1e-6:
+            return text + f": the rail is at its limit ({upper:g} m) and the target is beyond the arm's reach"
+        if self.q[0] <= lower + 1e-6:
             if given_lower:
                 return text + (f": the rail is at the lower bound given to this solve ({lower:g} m) and the target "
                                f"cannot be reached from there inside the tube")

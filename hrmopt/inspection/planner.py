@@ -394,13 +394,13 @@ def start_result(robot: HRM, pipe: Pipe, target: np.ndarray | dict[str, Any]) ->
 
 def unplanned(planner: InspectionPlanner, waypoints: np.ndarray, q_start: np.ndarray, status: str) -> InspectionPlan:
     """The failed plan of a path that could not start (no waypoint solved): every row is ``q_start``."""
-    robot, n = planner.robot, len(waypoints)
-    q = np.tile(q_start, (n, 1))
+    robot, points = planner.robot, np.asarray(waypoints, dtype=float).reshape(-1, 3)
+    n = len(points)
     clear = planner.core.certifier.configuration_bounds(q_start[None]).min(axis=1)
     o = planner.options
     return InspectionPlan(
-        success=False, q=q, q_start=q_start, waypoints=np.asarray(waypoints, dtype=float).reshape(n, 3),
-        tip_error_m=np.linalg.norm(np.asarray(waypoints, dtype=float).reshape(n, 3) - robot.tip_position(q_start), axis=1),
+        success=False, q=np.tile(q_start, (n, 1)), q_start=q_start, waypoints=points,
+        tip_error_m=np.linalg.norm(points - robot.tip_position(q_start), axis=1),
         min_clearance_m=np.repeat(clear, n), joint_change_rad=np.zeros(n), solve_time_s=np.zeros(n),
         iterations=np.zeros(n, dtype=int), plan_time_s=0.0, verify_time_s=0.0, scheme=o.scheme, objective=o.objective,
         solver=o.resolved_solver, horizon=o.stages, failed_index=0, status=status)

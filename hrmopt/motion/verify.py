@@ -119,7 +119,7 @@ def verify_trajectory(
     tip_err = float("nan") if target is None else float(np.linalg.norm(robot.tip_position(q[-1]) - target))
     return TrajectoryReport(
         collision_free=cert.collision_free,
-        within_limits=bool(np.all(q >= robot.q_lower - 1e-9) and np.all(q <= robot.q_upper + 1e-9)),
+        within_limits=bool(robot.rows_within_limits(q).all()),
         min_clearance_m=cert.min_clearance_m,
         min_clearance_time_s=cert.time_s,
         min_clearance_link=cert.link,
